@@ -1,0 +1,148 @@
+"""The substepped semi-implicit integrator against closed forms."""
+
+import numpy as np
+import pytest
+import reference as ref
+
+import warpnet
+from warpnet.beams import chain_beam
+
+
+def test_two_mass_spring_frequency(device):
+    m1, m2, k = 0.3, 0.7, 50.0
+    omega = np.sqrt(k * (1 / m1 + 1 / m2))
+    model = warpnet.Model.from_arrays([[0.0, 0, 0], [1.0, 0, 0]], [[0, 1]], [m1, m2], k, device=device)
+    state = model.state(positions=[[0.0, 0, 0], [1.05, 0, 0]])
+    dt = 0.01 / omega
+    sim = warpnet.Simulator(model, dt=dt, substeps=50, state=state)
+    ext = []
+    sim.run(400, lambda s: ext.append(float(s.state.tensions.numpy()[0])))
+    ext = np.array(ext)
+    t = dt * 50 * np.arange(1, len(ext) + 1)
+    # upward zero crossings of the tension, linearly interpolated
+    up = np.flatnonzero((ext[:-1] < 0) & (ext[1:] >= 0))
+    tc = t[up] - ext[up] * (t[up + 1] - t[up]) / (ext[up + 1] - ext[up])
+    period = np.diff(tc).mean()
+    assert 2 * np.pi / period == pytest.approx(omega, rel=5e-3)
+
+
+def test_free_network_energy_is_conserved(device):
+    rng = np.random.default_rng(11)
+    x, e = ref.random_network(rng, n=10, extra_edges=8)
+    model = warpnet.Model.from_arrays(x, e, rng.uniform(0.5, 1.5, len(x)), 100.0, 0.5, "all", device)
+    v = rng.normal(scale=0.3, size=x.shape)
+    v -= np.average(v, axis=0, weights=model.node_mass_np)
+    state = model.state(velocities=v)
+    e0 = warpnet.total_energy(model, state)
+    sim = warpnet.Simulator(model, dt=2e-4, substeps=1000, state=state)
+    energies = []
+    sim.run(100, lambda s: energies.append(warpnet.total_energy(model, s.state)))
+    assert sim.frame * sim.substeps == 100_000
+    assert np.abs(np.array(energies) - e0).max() <= 0.01 * e0
+
+
+@pytest.mark.parametrize("segments,correction,tol", [(20, True, 0.005), (80, False, 0.02)])
+def test_chain_cantilever_static_tip_load(segments, correction, tol):
+    length, EA, EI, rhoA, P = 1.0, 1e3, 1.0, 1.0, 1e-3
+    beam = chain_beam(segments, length=length, EA=EA, EI=EI, rhoA=rhoA, clamp_correction=correction)
+    forces = np.zeros((len(beam.positions), 3))
+    forces[beam.tip, 1] = -P
+    omega1 = 1.8751**2 * np.sqrt(EI / (rhoA * length**4))
+    model = beam.model("cpu", pinned=beam.clamp, node_forces=forces, damping=2 * omega1)
+    h = length / segments
+    dt = 0.25 * h * h / np.sqrt(EI / rhoA)  # below the stability limit of the chain's shortest bending wave
+    sim = warpnet.Simulator(model, dt=dt, substeps=2000)
+    frames = int(np.ceil(12.0 / omega1 / sim.frame_dt))
+    sim.run(frames)
+    tip = sim.state.positions.numpy()[beam.tip, 1]
+    assert -tip == pytest.approx(P * length**3 / (3 * EI), rel=tol)
+
+
+def test_tension_and_moment_do_not_drift():
+    # 10^6 substeps of a vibrating, prestressed triangle with a bent elbow: T - K (l - l0) and M + J (theta - theta0)
+    # must equal their initial offsets to round-off
+    x = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.2, 0.9, 0.1]])
+    e = np.array([[0, 1], [1, 2], [0, 2]])
+    model = warpnet.Model.from_arrays(x, e, 1.0, 40.0, 2.0, "all", "cpu")
+    t0 = np.array([1.0, -0.5, 0.25])
+    m0 = np.array([0.1, -0.2, 0.3])
+    v = np.array([[0.0, 0, 0], [0.1, 0.2, 0], [-0.1, 0.0, 0.3]])
+    v -= v.mean(axis=0)  # no net momentum, so the bounded-motion check below is meaningful
+    state = model.state(tensions=t0, moments=m0, velocities=v)
+    sim = warpnet.Simulator(model, dt=1e-3, substeps=10_000, state=state)
+    sim.run(100)
+    assert sim.frame * sim.substeps == 1_000_000
+    s = sim.state
+    xs = s.positions.numpy().astype(np.float64)
+    net = ref.Network(model.edges, model.elbows, model.node_count)
+    ell, _ = ref.directors(net, xs)
+    off_t = s.tensions.numpy() - model.edge_stiffness_np * (ell - model.edge_rest_length_np)
+    off_m = s.moments.numpy() + model.elbow_stiffness_np * (ref.angles(net, xs) - model.elbow_rest_angle_np)
+    init_t = state.tension_offset.numpy()
+    init_m = state.moment_offset.numpy()
+    # round-off of one float32 evaluation: a few ulps of K l and J theta
+    assert np.abs(off_t - init_t).max() <= 8 * np.finfo(np.float32).eps * 40.0 * ell.max()
+    assert np.abs(off_m - init_m).max() <= 8 * np.finfo(np.float32).eps * 2.0 * np.pi
+    assert np.abs(xs).max() < 10.0  # it stayed a bounded oscillation
+
+
+def test_gravity_and_damping_closed_form(device):
+    g, alpha, dt, n = -9.81, 0.5, 1e-3, 400
+    model = warpnet.Model.from_arrays(
+        [[0.0, 0, 0], [1.0, 0, 0]], np.zeros((0, 2), dtype=int), 1.0, 0.0, device=device,
+        gravity=(0, 0, g), damping=alpha,
+    )  # fmt: skip
+    sim = warpnet.Simulator(model, dt=dt, substeps=n)
+    sim.run(1)
+    # v_{k+1} = (v_k + g dt) / (1 + alpha dt), x_{k+1} = x_k + dt v_{k+1}
+    r = 1.0 / (1.0 + alpha * dt)
+    v = np.zeros(n + 1)
+    for k in range(n):
+        v[k + 1] = (v[k] + g * dt) * r
+    z = dt * v[1:].sum()
+    assert sim.state.positions.numpy()[:, 2] == pytest.approx(z, rel=1e-4)
+    assert sim.state.velocities.numpy()[:, 2] == pytest.approx(v[-1], rel=1e-4)
+    assert sim.state.t == pytest.approx(n * dt, rel=1e-12)
+
+
+def test_pinned_and_driven_nodes(device):
+    spin = warpnet.SpinUp(omega=2.0, duration=1.0)
+    x = np.array([[1.0, 0, 0], [2.0, 0, 0], [3.0, 0, 0], [0.0, 0, 5.0]])
+    rot = warpnet.RigidRotation(nodes=[0, 1], angle=spin)
+    model = warpnet.Model.from_arrays(
+        x, [[0, 1], [1, 2], [2, 3]], 1.0, 100.0, 1.0, "all", device, drivers=[rot], pinned=[3]
+    )
+    sim = warpnet.Simulator(model, dt=1e-3, substeps=250)
+    sim.run(6)
+    th, w = spin(1.5)
+    xs, vs = sim.state.positions.numpy(), sim.state.velocities.numpy()
+    assert xs[0] == pytest.approx([np.cos(th), np.sin(th), 0.0], abs=1e-5)
+    assert xs[1] == pytest.approx([2 * np.cos(th), 2 * np.sin(th), 0.0], abs=1e-5)
+    assert vs[1] == pytest.approx([-2 * w * np.sin(th), 2 * w * np.cos(th), 0.0], abs=1e-4)
+    assert xs[3] == pytest.approx([0.0, 0.0, 5.0], abs=0.0)
+
+
+def test_host_prescribed_motion_matches_in_kernel_rotation():
+    spin = warpnet.SpinUp(omega=3.0, duration=0.5)
+    x = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])
+    runs = []
+    for angle in (spin, lambda t: spin(t)):  # in-kernel profile, then the same profile from Python
+        rot = warpnet.RigidRotation(nodes=[0, 1], angle=angle)
+        model = warpnet.Model.from_arrays(x, [[0, 1], [1, 2]], 1.0, 100.0, 1.0, "all", "cpu", drivers=[rot])
+        sim = warpnet.Simulator(model, dt=1e-3, substeps=100)
+        assert sim.use_graph == (angle is spin)
+        sim.run(7)
+        runs.append(sim.state.positions.numpy())
+    assert np.abs(runs[0] - runs[1]).max() <= 1e-5
+
+
+def test_spin_up_profile_continuous_at_Ts():
+    s = warpnet.SpinUp(6.0, 15.0)
+    eps = 1e-9
+    (a, da), (b, db) = s(15.0 - eps), s(15.0 + eps)
+    assert a == pytest.approx(b, abs=1e-7) and a == pytest.approx(6.0 * 7.5, rel=1e-9)
+    assert da == pytest.approx(db, abs=1e-7) and db == 6.0
+    # derivative is the finite difference of the angle
+    h = 1e-6
+    for t in (1.0, 7.5, 14.9, 16.0):
+        assert s(t)[1] == pytest.approx((s(t + h)[0] - s(t - h)[0]) / (2 * h), rel=1e-6)

@@ -1,0 +1,94 @@
+"""Node integration: semi-implicit (symplectic) Euler for eqs. (42)-(43), one thread per node."""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.kernel
+def _integrate_nodes(
+    # Model:
+    node_inv_mass: wp.array(dtype=float),
+    gravity: wp.vec3,
+    damping: float,
+    # State in:
+    positions: wp.array(dtype=wp.vec3),
+    velocities: wp.array(dtype=wp.vec3),
+    forces: wp.array(dtype=wp.vec3),
+    time: wp.array(dtype=wp.float64),
+    dt: float,
+    dt64: wp.float64,
+    # State out:
+    positions_out: wp.array(dtype=wp.vec3),
+    velocities_out: wp.array(dtype=wp.vec3),
+    time_out: wp.array(dtype=wp.float64),
+):
+    i = wp.tid()
+    w = node_inv_mass[i]
+    v = wp.vec3(0.0)
+    if w > 0.0:
+        # V_{n+1} = V_n + dt (F/m + g - alpha V_{n+1}): the damping term implicit, so it is stable for any alpha.
+        v = (velocities[i] + dt * (forces[i] * w + gravity)) / (1.0 + damping * dt)
+    # Pinned and driven nodes (w = 0) stay put here; drivers then write their prescribed X, V (eq. 28).
+    positions_out[i] = positions[i] + dt * v  # X_{n+1} = X_n + dt V_{n+1}
+    velocities_out[i] = v
+    if i == 0:
+        time_out[0] = time[0] + dt64  # float64 dt: the clock must not drift either
+
+
+@wp.kernel
+def _external_forces(
+    node_mass: wp.array(dtype=float),
+    gravity: wp.vec3,
+    damping: float,
+    velocities: wp.array(dtype=wp.vec3),
+    forces: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    m = node_mass[i]
+    forces[i] = forces[i] + m * gravity - damping * m * velocities[i]
+
+
+@wp.kernel
+def _first_nonfinite(
+    positions: wp.array(dtype=wp.vec3), velocities: wp.array(dtype=wp.vec3), first: wp.array(dtype=wp.int32)
+):
+    i = wp.tid()
+    x = positions[i]
+    v = velocities[i]
+    ok = wp.isfinite(x[0]) and wp.isfinite(x[1]) and wp.isfinite(x[2])
+    ok = ok and wp.isfinite(v[0]) and wp.isfinite(v[1]) and wp.isfinite(v[2])
+    if not ok:
+        wp.atomic_min(first, 0, i)
+
+
+def integrate_nodes(model, state_in, forces, dt: float, state_out) -> None:
+    """V and X of every free node advanced by one substep, and the time by dt."""
+    wp.launch(
+        _integrate_nodes,
+        dim=model.node_count,
+        inputs=[model.node_inv_mass, model.gravity, model.damping,
+                state_in.positions, state_in.velocities, forces, state_in.time, float(dt), wp.float64(dt)],
+        outputs=[state_out.positions, state_out.velocities, state_out.time],
+        device=model.device,
+    )  # fmt: skip
+
+
+def add_external_forces(model, state, forces) -> None:
+    """forces += m g - alpha m V (the constant nodal forces are the initial value of the buffer)."""
+    wp.launch(
+        _external_forces,
+        dim=model.node_count,
+        inputs=[model.node_mass, model.gravity, model.damping, state.velocities],
+        outputs=[forces],
+        device=model.device,
+    )
+
+
+def first_nonfinite_node(model, state, scratch: wp.array) -> int:
+    """Index of the first node whose position or velocity is not finite, or -1 (synchronizes)."""
+    scratch.fill_(model.node_count)
+    wp.launch(_first_nonfinite, dim=model.node_count, inputs=[state.positions, state.velocities, scratch],
+              device=model.device)  # fmt: skip
+    i = int(scratch.numpy()[0])
+    return -1 if i >= model.node_count else i

@@ -1,0 +1,275 @@
+"""Model (static topology and parameters) and State (what changes every substep) of a mechanical network.
+
+The Model holds, on one Warp device, the nodes with their masses, the edges p = (B(p), E(p)), B(p) < E(p), with
+their tensional rigidity K_p and rest length l0_p, and the elbows [i; (p, q)], p > q, with their flexural rigidity
+J and rest angle theta0 (sec. 2-3 of Payre). Build one with :meth:`Model.from_arrays` or with
+:class:`warpnet.NetworkBuilder`; every input is checked in NumPy before a Warp array is made.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from . import topology as topo
+
+
+@dataclass
+class State:
+    """The state (X, V, T, M) of eqs. (42)-(45) at one time, plus the constants that keep T and M drift-free.
+
+    T and M are integrated exactly: since dT/dt = K dl/dt (eq. 44) and dM/dt = -J dtheta/dt (eq. 45), over any
+    motion T = T_off + K (l - l0) and M = M_off - J (theta - theta0). The offsets are fixed when the state is made
+    (zero unless a prestress T0, M0 is given), so T - K (l - l0) is constant to round-off however long the run.
+    """
+
+    positions: wp.array
+    """Node positions X [m], shape [node_count], vec3."""
+    velocities: wp.array
+    """Node velocities V [m/s], shape [node_count], vec3."""
+    tensions: wp.array
+    """Edge tensions T [N], shape [edge_count], float (positive in traction)."""
+    moments: wp.array
+    """Elbow bending moments M [N m], shape [elbow_count], float (positive when it opens the elbow)."""
+    tension_offset: wp.array
+    """T - K (l - l0) [N], shape [edge_count], float; constant in time."""
+    moment_offset: wp.array
+    """M + J (theta - theta0) [N m], shape [elbow_count], float; constant in time."""
+    time: wp.array
+    """Simulated time t [s], shape [1], float64 (on the device so a captured graph can advance it)."""
+
+    def clone(self) -> State:
+        """A deep copy; the constant offsets are shared."""
+        return State(
+            positions=wp.clone(self.positions),
+            velocities=wp.clone(self.velocities),
+            tensions=wp.clone(self.tensions),
+            moments=wp.clone(self.moments),
+            tension_offset=self.tension_offset,
+            moment_offset=self.moment_offset,
+            time=wp.clone(self.time),
+        )
+
+    def assign(self, other: State) -> None:
+        """Copy ``other``'s positions, velocities, tensions, moments and time into this state."""
+        for name in ("positions", "velocities", "tensions", "moments", "time"):
+            wp.copy(getattr(self, name), getattr(other, name))
+
+    @property
+    def t(self) -> float:
+        """Simulated time [s] on the host (synchronizes)."""
+        return float(self.time.numpy()[0])
+
+
+class Model:
+    """Topology and parameters of a mechanical network on one Warp device. Use :meth:`from_arrays`."""
+
+    def __init__(self):
+        raise TypeError("build a Model with Model.from_arrays(...) or NetworkBuilder(...).finalize()")
+
+    @classmethod
+    def from_arrays(
+        cls,
+        positions,
+        edges,
+        masses,
+        edge_stiffness,
+        elbow_stiffness=0.0,
+        elbows="all",
+        device=None,
+        *,
+        rest_lengths=None,
+        rest_angles=None,
+        straight_tol: float = 1e-3,
+        velocities=None,
+        pinned=None,
+        drivers=(),
+        gravity=(0.0, 0.0, 0.0),
+        node_forces=None,
+        damping: float = 0.0,
+        faces=None,
+    ) -> Model:
+        """Build a Model; every argument is checked first and a ``ValueError`` names the bad element.
+
+        Args:
+            positions: initial node positions X0 [m], (n, 3).
+            edges: (m, 2) node indices; each edge is oriented so that B(p) < E(p).
+            masses: node masses m_i [kg], scalar or (n,); must be > 0 on free nodes.
+            edge_stiffness: K_p [N/m], scalar or (m,), >= 0.
+            elbow_stiffness: J [N m/rad], scalar or one per elbow of the chosen policy, >= 0.
+            elbows: "all" (eq. 4), "straight" (rest angle within ``straight_tol`` [rad] of pi), "none"
+                (the truss of eq. 50) or an explicit (k, 3) array of (i, p, q) with p > q.
+            device: Warp device (default: Warp's default device).
+            rest_lengths: l0_p [m] (default: the initial lengths).
+            rest_angles: theta0 [rad] in [0, pi] per elbow (default: the initial angles).
+            velocities: initial node velocities V0 [m/s], (n, 3) (default 0); the default State uses them.
+            pinned: node indices (or a boolean mask) held fixed.
+            drivers: :class:`~warpnet.RigidRotation` / :class:`~warpnet.PrescribedMotion` rheonomic nodes.
+            gravity: acceleration [m/s^2] applied to every free node.
+            node_forces: constant external forces F^e [N], (n, 3).
+            damping: linear velocity damping rate alpha [1/s] (force -alpha m V); 0 = off.
+            faces: (f, 3) or (f, 4) node indices kept for rendering only.
+        """
+        self = object.__new__(cls)
+        x0 = topo.as_float_array("positions", positions, (-1, 3))
+        n = len(x0)
+        e = topo.check_edges(topo.as_index_array("edges", edges, 2), n)
+        m = len(e)
+        lengths = topo.edge_lengths(x0, e)
+        zero = np.flatnonzero(lengths == 0.0)
+        if len(zero):
+            p = zero[0]
+            raise ValueError(f"edges[{p}] = {e[p].tolist()}: zero length (both ends at {x0[e[p, 0]].tolist()})")
+        self.device = wp.get_device(device)
+        self.node_count, self.edge_count = n, m
+        self.edges = e
+        """Edge end nodes (B(p), E(p)), B(p) < E(p), shape (edge_count, 2), NumPy int64."""
+        self.initial_positions = x0
+        """X0 [m], (node_count, 3), NumPy float64: the reference of rest lengths, angles and drivers."""
+
+        mass = topo.per_element("masses", masses, n, minimum=0.0)
+        fixed = np.zeros(n, dtype=bool)
+        if pinned is not None:
+            pin = np.asarray(pinned)
+            if pin.dtype == bool:
+                if pin.shape != (n,):
+                    raise ValueError(f"pinned: boolean mask must have shape ({n},), got {pin.shape}")
+                fixed |= pin
+            else:
+                pin = topo.as_index_array("pinned", pin.reshape(-1, 1), 1)[:, 0]
+                bad = np.flatnonzero((pin < 0) | (pin >= n))
+                if len(bad):
+                    raise ValueError(f"pinned[{bad[0]}] = {pin[bad[0]]}: node index out of range [0, {n})")
+                fixed[pin] = True
+        self.pinned = fixed.copy()
+        """Nodes held fixed, (node_count,), NumPy bool."""
+        self.drivers = list(drivers)
+        for d in self.drivers:
+            nodes = topo.as_index_array("driver nodes", np.asarray(d.nodes).reshape(-1, 1), 1)[:, 0]
+            bad = np.flatnonzero((nodes < 0) | (nodes >= n))
+            if len(bad):
+                raise ValueError(f"{type(d).__name__}.nodes[{bad[0]}] = {nodes[bad[0]]}: out of range [0, {n})")
+            fixed[nodes] = True
+        free_bad = np.flatnonzero(~fixed & (mass <= 0.0))
+        if len(free_bad):
+            i = free_bad[0]
+            raise ValueError(f"masses[{i}] = {float(mass[i])!r}: a free node needs a positive mass")
+        self.node_mass_np = mass
+
+        k = topo.per_element("edge_stiffness", edge_stiffness, m)
+        rest = lengths if rest_lengths is None else topo.per_element("rest_lengths", rest_lengths, m)
+        self.edge_stiffness_np, self.edge_rest_length_np = k, rest
+
+        self.elbows = topo.select_elbows(elbows, e, x0, n, straight_tol)
+        """Elbows (i, p, q) with p > q, the paper's convention, shape (elbow_count, 3), NumPy int64."""
+        nb = self.elbow_count = len(self.elbows)
+        self.elbow_nodes_np = topo.elbow_apices(self.elbows, e) if nb else np.zeros((0, 3), dtype=np.int64)
+        """(i, a_i^p, a_i^q) per elbow: apex and far ends, NumPy int64."""
+        self.elbow_stiffness_np = topo.per_element("elbow_stiffness", elbow_stiffness, nb)
+        if rest_angles is None:
+            theta0 = topo.elbow_angles(x0, e, self.elbows)
+        else:
+            theta0 = topo.per_element("rest_angles", rest_angles, nb)
+            bad = np.flatnonzero(theta0 > np.pi)
+            if len(bad):
+                raise ValueError(f"rest_angles[{bad[0]}] = {theta0[bad[0]]}: must lie in [0, pi]")
+        self.elbow_rest_angle_np = theta0
+
+        v0 = np.zeros((n, 3)) if velocities is None else topo.as_float_array("velocities", velocities, (n, 3))
+        self.initial_velocities = v0
+        g = topo.as_float_array("gravity", np.asarray(gravity, dtype=float).reshape(1, 3), (1, 3))[0]
+        self.gravity = wp.vec3(*g)
+        """Gravity [m/s^2], vec3."""
+        if damping < 0 or not np.isfinite(damping):
+            raise ValueError(f"damping = {damping!r}: must be a finite rate >= 0 [1/s]")
+        self.damping = float(damping)
+        """Linear velocity damping rate alpha [1/s]."""
+        self.faces = None if faces is None else _check_faces(faces, n)
+        """Faces for rendering, (f, 3|4) NumPy int64, or None."""
+
+        dev = self.device
+        inv_mass = np.where(fixed, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))
+        self.node_mass = wp.array(mass, dtype=wp.float32, device=dev)
+        """Node mass m_i [kg], shape [node_count], float."""
+        self.node_inv_mass = wp.array(inv_mass, dtype=wp.float32, device=dev)
+        """1/m_i [1/kg], 0 on pinned and driven nodes, shape [node_count], float."""
+        self.node_force = None
+        """Constant external nodal forces F^e [N], shape [node_count], vec3, or None."""
+        if node_forces is not None:
+            self.node_force = wp.array(topo.as_float_array("node_forces", node_forces, (n, 3)), dtype=wp.vec3,
+                                       device=dev)  # fmt: skip
+        self.edge_nodes = wp.array(e.astype(np.int32), dtype=wp.vec2i, device=dev)
+        """(B(p), E(p)), shape [edge_count], vec2i."""
+        self.edge_stiffness = wp.array(k, dtype=wp.float32, device=dev)
+        """Tensional rigidity K_p [N/m], shape [edge_count], float."""
+        self.edge_rest_length = wp.array(rest, dtype=wp.float32, device=dev)
+        """Rest length l0_p [m], shape [edge_count], float."""
+        self.elbow_node = wp.array(self.elbow_nodes_np.astype(np.int32), dtype=wp.vec3i, device=dev)
+        """(i, a_i^p, a_i^q), shape [elbow_count], vec3i."""
+        self.elbow_stiffness = wp.array(self.elbow_stiffness_np, dtype=wp.float32, device=dev)
+        """Flexural rigidity J [N m/rad], shape [elbow_count], float."""
+        self.elbow_rest_bend = wp.array(np.pi - theta0, dtype=wp.float32, device=dev)
+        """Rest bend angle pi - theta0 [rad], shape [elbow_count], float. Stored as the bend rather than theta0 so
+        that a straight rest elbow is exactly 0 in float32 (see warpnet.elbow)."""
+        for d in self.drivers:
+            d.bind(x0, dev)
+        return self
+
+    # -- conveniences -------------------------------------------------------------------------------------------
+    @property
+    def uses_host_drivers(self) -> bool:
+        """True if a driver is evaluated on the host (then the substep loop cannot be a captured graph)."""
+        return any(not d.in_kernel for d in self.drivers)
+
+    @property
+    def total_mass(self) -> float:
+        return float(self.node_mass_np.sum())
+
+    def state(self, positions=None, velocities=None, tensions=None, moments=None, time: float = 0.0) -> State:
+        """A State at ``time``; by default at X0, V0 with T = K (l - l0) and M = -J (theta - theta0).
+
+        Give ``tensions`` (T0, (m,)) and/or ``moments`` (M0, (k,)) for a prestressed network: the offsets
+        T0 - K (l(X) - l0) and M0 + J (theta(X) - theta0) are then kept for the whole run.
+        """
+        n, m, nb = self.node_count, self.edge_count, self.elbow_count
+        x = self.initial_positions if positions is None else topo.as_float_array("positions", positions, (n, 3))
+        v = self.initial_velocities if velocities is None else topo.as_float_array("velocities", velocities, (n, 3))
+        l_now = topo.edge_lengths(x, self.edges)
+        theta = topo.elbow_angles(x, self.edges, self.elbows)
+        t_off = np.zeros(m)
+        m_off = np.zeros(nb)
+        if tensions is not None:
+            t0 = topo.as_float_array("tensions", np.asarray(tensions, dtype=float).reshape(-1), (m,))
+            t_off = t0 - self.edge_stiffness_np * (l_now - self.edge_rest_length_np)
+        if moments is not None:
+            m0 = topo.as_float_array("moments", np.asarray(moments, dtype=float).reshape(-1), (nb,))
+            m_off = m0 + self.elbow_stiffness_np * (theta - self.elbow_rest_angle_np)
+        t_now = t_off + self.edge_stiffness_np * (l_now - self.edge_rest_length_np)
+        m_now = m_off - self.elbow_stiffness_np * (theta - self.elbow_rest_angle_np)
+        dev = self.device
+        return State(
+            positions=wp.array(x, dtype=wp.vec3, device=dev),
+            velocities=wp.array(v, dtype=wp.vec3, device=dev),
+            tensions=wp.array(t_now, dtype=wp.float32, device=dev),
+            moments=wp.array(m_now, dtype=wp.float32, device=dev),
+            tension_offset=wp.array(t_off, dtype=wp.float32, device=dev),
+            moment_offset=wp.array(m_off, dtype=wp.float32, device=dev),
+            time=wp.array([time], dtype=wp.float64, device=dev),
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Model(nodes={self.node_count}, edges={self.edge_count}, elbows={self.elbow_count}, device={self.device})"
+        )
+
+
+def _check_faces(faces, n: int) -> np.ndarray:
+    arr = np.asarray(faces)
+    if arr.ndim != 2 or arr.shape[1] not in (3, 4) or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"faces: expected an integer array of shape (f, 3) or (f, 4), got {arr.shape} {arr.dtype}")
+    bad = np.flatnonzero((arr < 0).any(axis=1) | (arr >= n).any(axis=1))
+    if len(bad):
+        raise ValueError(f"faces[{bad[0]}] = {arr[bad[0]].tolist()}: node index out of range [0, {n})")
+    return arr.astype(np.int64)

@@ -1,0 +1,125 @@
+"""Frames of substeps: graph replay, the non-finite guard and progress, around :class:`SemiImplicitSolver`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import warp as wp
+
+from .integrate import first_nonfinite_node
+from .solver import SemiImplicitSolver
+
+
+class NonFiniteStateError(FloatingPointError):
+    """Raised when a node's position or velocity stops being finite; names the substep and the node."""
+
+
+class Simulator:
+    """Advance a model frame by frame, ``substeps`` solver substeps of ``dt`` [s] per frame.
+
+    On CUDA (and on the CPU, where Warp >= 1.19 records launches too) the substep loop of one frame is captured
+    once as a graph and replayed, unless a driver is a Python callable evaluated on the host. After each frame
+    the state's T and M are brought up to date with its positions and the state is checked for non-finite values;
+    on failure the frame is replayed substep by substep from a saved copy to name the first bad substep and node.
+    """
+
+    def __init__(
+        self,
+        model,
+        *,
+        dt: float,
+        substeps: int = 1,
+        state=None,
+        solver: SemiImplicitSolver | None = None,
+        use_graph: bool | None = None,
+        check_finite: bool = True,
+    ):
+        if not (dt > 0.0) or dt != dt:
+            raise ValueError(f"dt = {dt!r}: must be a positive time step [s]")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps = {substeps!r}: must be a positive integer")
+        self.model = model
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.solver = solver or SemiImplicitSolver(model)
+        self.state = state if state is not None else model.state()
+        self._other = self.state.clone()
+        self._backup = self.state.clone() if check_finite else None
+        self._scratch = wp.zeros(1, dtype=wp.int32, device=model.device)
+        self.check_finite = check_finite
+        self.frame = 0
+        """Frames advanced so far."""
+        self.time = self.state.t
+        """Simulated time [s] (host copy)."""
+        if use_graph is None:
+            use_graph = not model.uses_host_drivers
+        if use_graph and model.uses_host_drivers:
+            raise ValueError("use_graph=True needs every driver evaluated in the kernel (no Python callables)")
+        self.use_graph = use_graph
+        self._graph = None
+
+    @property
+    def frame_dt(self) -> float:
+        """Simulated time per frame [s]."""
+        return self.dt * self.substeps
+
+    def _substeps(self, t0: float | None) -> None:
+        a, b = self.state, self._other
+        for k in range(self.substeps):
+            self.solver.step(a, b, self.dt, None if t0 is None else t0 + k * self.dt)
+            a, b = b, a
+        if a is not self.state:
+            self.state.assign(a)
+        self.solver.update_internal(self.state)
+
+    def advance(self) -> None:
+        """Advance one frame."""
+        if self._backup is not None:
+            self._backup.assign(self.state)
+        if self.use_graph and self.frame > 0:
+            # Captured on the second frame, once the first has loaded every kernel module; a capture records
+            # without running (on CUDA and on the CPU alike), so it is launched right after.
+            if self._graph is None:
+                with wp.ScopedCapture(device=self.model.device) as cap:
+                    self._substeps(None)
+                self._graph = cap.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._substeps(self.time)
+        if self._backup is not None:
+            self._check(self.frame)
+        self.frame += 1
+        self.time += self.frame_dt
+
+    def run(self, frames: int, on_frame: Callable[[Simulator], None] | None = None, *, progress: bool = False):
+        """Advance ``frames`` frames, calling ``on_frame(self)`` after each; a tqdm bar if ``progress``."""
+        it = range(int(frames))
+        if progress:
+            from tqdm import tqdm
+
+            it = tqdm(it, desc="simulating", unit="frame", dynamic_ncols=True)
+        for _ in it:
+            self.advance()
+            if on_frame is not None:
+                on_frame(self)
+
+    def _check(self, frame: int) -> None:
+        bad = first_nonfinite_node(self.model, self.state, self._scratch)
+        if bad < 0:
+            return
+        # Replay the frame one substep at a time from the copy taken before it, to name the substep.
+        t0 = frame * self.frame_dt
+        a, b = self._backup, self._other
+        for k in range(self.substeps):
+            self.solver.step(a, b, self.dt, t0 + k * self.dt if self.model.uses_host_drivers else None)
+            node = first_nonfinite_node(self.model, b, self._scratch)
+            if node >= 0:
+                step = frame * self.substeps + k
+                x = b.positions.numpy()[node]
+                v = b.velocities.numpy()[node]
+                raise NonFiniteStateError(
+                    f"state became non-finite at substep {step} (frame {frame}, t = {t0 + (k + 1) * self.dt:.6g} s):"
+                    f" first bad node {node}, X = {x.tolist()}, V = {v.tolist()}; reduce dt or check the input"
+                )
+            a, b = b, a
+        raise NonFiniteStateError(f"state became non-finite in frame {frame}: first bad node {bad}")

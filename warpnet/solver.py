@@ -1,0 +1,78 @@
+"""The substepped semi-implicit solver and the force / rate evaluations of eqs. (43)-(45).
+
+One substep, in this order:
+
+1. internal forces from X_n: each edge brings its tension up to date (eq. 44, exact form) and adds eq. (15);
+   each elbow brings its moment up to date (eq. 45, exact form) and adds eqs. (17)-(22);
+2. V_{n+1} = V_n + dt (F/m + g) with implicit linear damping, X_{n+1} = X_n + dt V_{n+1} (eqs. 42-43);
+3. rheonomic nodes get their prescribed X, V at t_{n+1} (eq. 28);
+4. extra terms registered on the solver (colliders, contact) act on state_out.
+
+T and M in ``state_in`` are rewritten in step 1 from its own positions, so a state's T, M always belong to its X.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .elbow import elbow_moment_forces, elbow_moment_rates
+from .integrate import add_external_forces, integrate_nodes
+from .tension import edge_tension_forces, edge_tension_rates
+
+
+class SemiImplicitSolver:
+    """Symplectic Euler for a :class:`~warpnet.Model`: ``step(state_in, state_out, dt)`` advances one substep."""
+
+    def __init__(self, model, *, post_step=()):
+        self.model = model
+        self.forces = wp.zeros(model.node_count, dtype=wp.vec3, device=model.device)
+        """Scratch node forces [N], shape [node_count], vec3 (the last substep's total force)."""
+        self.post_step = list(post_step)
+        """Callables ``f(model, state_in, state_out, dt)`` run after integration (colliders, contact...)."""
+
+    def internal_forces(self, state, forces, *, from_geometry: bool = True) -> None:
+        """forces <- F^e + tension forces + bending forces (no gravity or damping)."""
+        model = self.model
+        if model.node_force is not None:
+            wp.copy(forces, model.node_force)
+        else:
+            forces.zero_()
+        edge_tension_forces(model, state, forces, from_geometry=from_geometry)
+        elbow_moment_forces(model, state, forces, from_geometry=from_geometry)
+
+    def step(self, state_in, state_out, dt: float, t_host: float | None = None) -> None:
+        """One substep of length ``dt`` [s] from ``state_in`` to ``state_out`` (distinct states)."""
+        model = self.model
+        self.internal_forces(state_in, self.forces)
+        integrate_nodes(model, state_in, self.forces, dt, state_out)
+        for driver in model.drivers:
+            driver.apply(state_out, None if t_host is None else t_host + dt)
+        for term in self.post_step:
+            term(model, state_in, state_out, dt)
+
+    def update_internal(self, state) -> None:
+        """Bring ``state``'s T and M up to date with its positions (no motion)."""
+        self.internal_forces(state, self.forces)
+
+
+def eval_forces(model, state, *, from_geometry: bool = False) -> np.ndarray:
+    """m dV/dt of eq. (43) for every node, as NumPy (n, 3) float64: tensions, local and neighbouring moments,
+    constant nodal forces, gravity m g and damping -alpha m V.
+
+    By default the state's own T and M are used (as the paper's state vector); ``from_geometry`` first recomputes
+    them from the positions.
+    """
+    forces = wp.zeros(model.node_count, dtype=wp.vec3, device=model.device)
+    SemiImplicitSolver(model).internal_forces(state, forces, from_geometry=from_geometry)
+    add_external_forces(model, state, forces)
+    return forces.numpy().astype(np.float64)
+
+
+def eval_rates(model, state) -> tuple[np.ndarray, np.ndarray]:
+    """(dT/dt, dM/dt) of eqs. (44)-(45) at the state's X, V, as NumPy float64 arrays."""
+    t_rate = wp.zeros(model.edge_count, dtype=float, device=model.device)
+    m_rate = wp.zeros(model.elbow_count, dtype=float, device=model.device)
+    edge_tension_rates(model, state, t_rate)
+    elbow_moment_rates(model, state, m_rate)
+    return t_rate.numpy().astype(np.float64), m_rate.numpy().astype(np.float64)

@@ -1,0 +1,83 @@
+"""The edge term: tension forces (eq. 15) and the tension law (eqs. 29-30, 44). One thread per edge."""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.kernel
+def _edge_tension_forces(
+    # Model:
+    edge_nodes: wp.array(dtype=wp.vec2i),
+    edge_stiffness: wp.array(dtype=float),
+    edge_rest_length: wp.array(dtype=float),
+    # State in:
+    positions: wp.array(dtype=wp.vec3),
+    tension_offset: wp.array(dtype=float),
+    from_geometry: int,
+    # State out:
+    tensions: wp.array(dtype=float),
+    forces: wp.array(dtype=wp.vec3),
+):
+    p = wp.tid()
+    b = edge_nodes[p][0]
+    e = edge_nodes[p][1]
+    d = positions[e] - positions[b]
+    length = wp.length(d)
+    s = d / length  # primary director S_p, eq. (47)
+    if from_geometry != 0:
+        # eq. (44) integrated exactly: T = T_off + K (l - l0), so T never drifts from the geometry.
+        t = tension_offset[p] + edge_stiffness[p] * (length - edge_rest_length[p])
+        tensions[p] = t
+    else:
+        t = tensions[p]
+    # eq. (15): F_i^p = -s_i^p T_p S_p, i.e. +T S on B(p) and -T S on E(p).
+    f = t * s
+    wp.atomic_add(forces, b, f)
+    wp.atomic_sub(forces, e, f)
+
+
+@wp.kernel
+def _edge_tension_rates(
+    edge_nodes: wp.array(dtype=wp.vec2i),
+    edge_stiffness: wp.array(dtype=float),
+    positions: wp.array(dtype=wp.vec3),
+    velocities: wp.array(dtype=wp.vec3),
+    rates: wp.array(dtype=float),
+):
+    p = wp.tid()
+    b = edge_nodes[p][0]
+    e = edge_nodes[p][1]
+    s = wp.normalize(positions[e] - positions[b])
+    rates[p] = edge_stiffness[p] * wp.dot(velocities[e] - velocities[b], s)  # eq. (44)
+
+
+def edge_tension_forces(model, state, forces: wp.array, *, from_geometry: bool = True) -> None:
+    """Accumulate the tension forces of every edge into ``forces``.
+
+    With ``from_geometry`` the tensions are first brought up to date with the positions (eq. 44, exact form) and
+    written to ``state.tensions``; otherwise the state's tensions are used as they are.
+    """
+    if model.edge_count == 0:
+        return
+    wp.launch(
+        _edge_tension_forces,
+        dim=model.edge_count,
+        inputs=[model.edge_nodes, model.edge_stiffness, model.edge_rest_length,
+                state.positions, state.tension_offset, int(from_geometry)],
+        outputs=[state.tensions, forces],
+        device=model.device,
+    )  # fmt: skip
+
+
+def edge_tension_rates(model, state, rates: wp.array) -> None:
+    """dT/dt of eq. (44) for every edge, into ``rates``."""
+    if model.edge_count == 0:
+        return
+    wp.launch(
+        _edge_tension_rates,
+        dim=model.edge_count,
+        inputs=[model.edge_nodes, model.edge_stiffness, state.positions, state.velocities],
+        outputs=[rates],
+        device=model.device,
+    )

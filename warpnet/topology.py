@@ -1,0 +1,183 @@
+"""Network topology: input checks, edge orientation and elbow enumeration (eqs. 1-4, 7).
+
+Everything here is NumPy and runs before any Warp array exists, so that bad input is reported with the
+offending element and value before a kernel is launched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ELBOW_POLICIES = ("all", "straight", "none")
+
+
+def as_float_array(name: str, value, shape: tuple, *, allow_scalar: bool = False) -> np.ndarray:
+    """Return ``value`` as a float64 array of ``shape`` (``-1`` entries are free), or raise ``ValueError``."""
+    arr = np.asarray(value)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name}: expected a real numeric array, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.bool_):
+        raise ValueError(f"{name}: expected a real numeric array, got dtype bool")
+    if allow_scalar and arr.ndim == 0:
+        full = tuple(1 if s == -1 else s for s in shape)
+        arr = np.full(full, float(arr))
+    if arr.ndim != len(shape) or any(s != -1 and a != s for a, s in zip(arr.shape, shape, strict=False)):
+        want = "(" + ", ".join("n" if s == -1 else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
+    arr = arr.astype(np.float64)
+    bad = np.flatnonzero(~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)) if arr.size else []
+    if len(bad):
+        raise ValueError(f"{name}[{bad[0]}] is not finite: {arr[bad[0]]}")
+    return arr
+
+
+def as_index_array(name: str, value, ncols: int) -> np.ndarray:
+    """Return ``value`` as an int64 array of shape (n, ncols), or raise ``ValueError``."""
+    arr = np.asarray(value)
+    if arr.size == 0:
+        return np.zeros((0, ncols), dtype=np.int64)
+    if not np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.bool_):
+        raise ValueError(f"{name}: expected an integer array, got dtype {arr.dtype}")
+    if arr.ndim != 2 or arr.shape[1] != ncols:
+        raise ValueError(f"{name}: expected shape (n, {ncols}), got {arr.shape}")
+    return arr.astype(np.int64)
+
+
+def per_element(name: str, value, count: int, *, minimum: float = 0.0, strict: bool = False) -> np.ndarray:
+    """A scalar or a (count,) array of finite values >= minimum (> if strict), as float64."""
+    arr = as_float_array(name, value, (count,), allow_scalar=True) if count else np.zeros(0)
+    if count and np.ndim(value) == 0:
+        arr = np.full(count, float(value))
+    bad = np.flatnonzero(arr <= minimum) if strict else np.flatnonzero(arr < minimum)
+    if len(bad):
+        rel = ">" if strict else ">="
+        raise ValueError(f"{name}[{bad[0]}] = {float(arr[bad[0]])!r}: must be {rel} {minimum}")
+    return arr
+
+
+def check_edges(edges: np.ndarray, node_count: int) -> np.ndarray:
+    """Validate edges and orient each as (B(p), E(p)) with B(p) < E(p), the paper's convention (sec. 2)."""
+    if len(edges):
+        out = np.flatnonzero((edges < 0).any(axis=1) | (edges >= node_count).any(axis=1))
+        if len(out):
+            p = out[0]
+            raise ValueError(f"edges[{p}] = {edges[p].tolist()}: node index out of range [0, {node_count})")
+        loops = np.flatnonzero(edges[:, 0] == edges[:, 1])
+        if len(loops):
+            p = loops[0]
+            raise ValueError(f"edges[{p}] = {edges[p].tolist()}: self-loop (both ends are node {edges[p, 0]})")
+    oriented = np.sort(edges, axis=1)
+    if len(oriented):
+        key = oriented[:, 0] * node_count + oriented[:, 1]
+        order = np.argsort(key, kind="stable")
+        dup = np.flatnonzero(key[order][1:] == key[order][:-1])
+        if len(dup):
+            first, second = sorted((order[dup[0]], order[dup[0] + 1]))
+            raise ValueError(
+                f"edges[{second}] = {edges[second].tolist()} repeats edges[{first}] = {edges[first].tolist()}"
+            )
+    return oriented
+
+
+def edge_lengths(positions: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Edge lengths l_p of eq. (5), float64."""
+    if len(edges) == 0:
+        return np.zeros(0)
+    return np.linalg.norm(positions[edges[:, 1]] - positions[edges[:, 0]], axis=1)
+
+
+def all_elbows(edges: np.ndarray, node_count: int) -> np.ndarray:
+    """Every elbow [i; (p, q)], p > q, of eq. (4), as an (n, 3) array of (i, p, q), ordered by i, p, q."""
+    if len(edges) == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    node = np.concatenate([edges[:, 0], edges[:, 1]])
+    edge = np.concatenate([np.arange(len(edges)), np.arange(len(edges))])
+    order = np.lexsort((edge, node))
+    node, edge = node[order], edge[order]
+    starts = np.searchsorted(node, np.arange(node_count + 1))
+    out = []
+    for i in np.flatnonzero(np.diff(starts) >= 2):
+        inc = edge[starts[i] : starts[i + 1]]
+        q, p = np.triu_indices(len(inc), k=1)
+        out.append(np.column_stack([np.full(len(p), i), inc[p], inc[q]]))
+    if not out:
+        return np.zeros((0, 3), dtype=np.int64)
+    return np.concatenate(out).astype(np.int64)
+
+
+def elbow_apices(elbows: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(i, j, k) per elbow: the apex i and the far ends j = a_i^p, k = a_i^q (eq. 6)."""
+    i, p, q = elbows[:, 0], elbows[:, 1], elbows[:, 2]
+    j = np.where(edges[p, 0] == i, edges[p, 1], edges[p, 0])
+    k = np.where(edges[q, 0] == i, edges[q, 1], edges[q, 0])
+    return np.column_stack([i, j, k]).astype(np.int64)
+
+
+def elbow_angles(positions: np.ndarray, edges: np.ndarray, elbows: np.ndarray) -> np.ndarray:
+    """Unsigned angle theta in [0, pi] between S_{i->j} and S_{i->k} (sec. 4.3), float64."""
+    if len(elbows) == 0:
+        return np.zeros(0)
+    ijk = elbow_apices(elbows, edges)
+    u = positions[ijk[:, 1]] - positions[ijk[:, 0]]
+    w = positions[ijk[:, 2]] - positions[ijk[:, 0]]
+    s = np.linalg.norm(np.cross(u, w), axis=1)
+    return np.arctan2(s, np.einsum("ij,ij->i", u, w))
+
+
+def check_elbows(elbows: np.ndarray, edges: np.ndarray, node_count: int) -> np.ndarray:
+    """Validate an explicit elbow list of (i, p, q): p > q, both edges incident to i, no repeats."""
+    m = len(edges)
+    for col, label in ((1, "p"), (2, "q")):
+        bad = np.flatnonzero((elbows[:, col] < 0) | (elbows[:, col] >= m))
+        if len(bad):
+            e = bad[0]
+            raise ValueError(f"elbows[{e}] = {elbows[e].tolist()}: edge {label} out of range [0, {m})")
+    bad = np.flatnonzero((elbows[:, 0] < 0) | (elbows[:, 0] >= node_count))
+    if len(bad):
+        e = bad[0]
+        raise ValueError(f"elbows[{e}] = {elbows[e].tolist()}: node out of range [0, {node_count})")
+    bad = np.flatnonzero(elbows[:, 1] <= elbows[:, 2])
+    if len(bad):
+        e = bad[0]
+        raise ValueError(f"elbows[{e}] = {elbows[e].tolist()}: the paper's elbow [i; (p, q)] needs p > q")
+    for col in (1, 2):
+        ends = edges[elbows[:, col]]
+        bad = np.flatnonzero((ends[:, 0] != elbows[:, 0]) & (ends[:, 1] != elbows[:, 0]))
+        if len(bad):
+            e = bad[0]
+            raise ValueError(
+                f"elbows[{e}] = {elbows[e].tolist()}: edge {elbows[e, col]} = {ends[bad[0]].tolist()} "
+                f"does not meet node {elbows[e, 0]}"
+            )
+    if len(elbows):
+        _, first, counts = np.unique(elbows, axis=0, return_index=True, return_counts=True)
+        if (counts > 1).any():
+            e = int(first[np.flatnonzero(counts > 1)[0]])
+            raise ValueError(f"elbows[{e}] = {elbows[e].tolist()} appears more than once")
+    return elbows
+
+
+def select_elbows(policy, edges: np.ndarray, positions: np.ndarray, node_count: int, straight_tol: float) -> np.ndarray:
+    """Elbows by policy: "all" (eq. 4), "straight" (rest angle within ``straight_tol`` rad of pi), "none"
+    (the truss of eq. 50), or an explicit (n, 3) array of (i, p, q)."""
+    if isinstance(policy, str):
+        if policy not in ELBOW_POLICIES:
+            raise ValueError(f"elbows: unknown policy {policy!r}; expected one of {ELBOW_POLICIES} or an array")
+        if policy == "none":
+            return np.zeros((0, 3), dtype=np.int64)
+        elbows = all_elbows(edges, node_count)
+        if policy == "straight":
+            theta = elbow_angles(positions, edges, elbows)
+            elbows = elbows[np.pi - theta <= straight_tol]
+        return elbows
+    return check_elbows(as_index_array("elbows", policy, 3), edges, node_count)
+
+
+def enumerate_elbows(positions, edges, policy="all", straight_tol: float = 1e-3) -> np.ndarray:
+    """Public helper: the (n, 3) elbow list (i, p, q) a Model built from these arrays would get.
+
+    Use it to compute per-elbow stiffness before calling :meth:`warpnet.Model.from_arrays`.
+    """
+    positions = as_float_array("positions", positions, (-1, 3))
+    edges = check_edges(as_index_array("edges", edges, 2), len(positions))
+    return select_elbows(policy, edges, positions, len(positions), straight_tol)
