@@ -52,9 +52,9 @@ class Simulator:
         self.time = self.state.t
         """Simulated time [s] (host copy)."""
         if use_graph is None:
-            use_graph = not model.uses_host_drivers
-        if use_graph and model.uses_host_drivers:
-            raise ValueError("use_graph=True needs every driver evaluated in the kernel (no Python callables)")
+            use_graph = self.solver.in_kernel
+        if use_graph and not self.solver.in_kernel:
+            raise ValueError("use_graph=True needs every driver and term evaluated in kernels (no Python callables)")
         self.use_graph = use_graph
         self._graph = None
 

@@ -6,7 +6,8 @@ One substep, in this order:
    each elbow brings its moment up to date (eq. 45, exact form) and adds eqs. (17)-(22);
 2. V_{n+1} = V_n + dt (F/m + g) with implicit linear damping, X_{n+1} = X_n + dt V_{n+1} (eqs. 42-43);
 3. rheonomic nodes get their prescribed X, V at t_{n+1} (eq. 28);
-4. extra terms registered on the solver (colliders, contact) act on state_out.
+Extra terms plug in at two places: ``force_terms`` add external forces to the node forces before step 2 (wind,
+self-contact repulsion), ``post_step`` terms correct state_out after step 3 (colliders).
 
 T and M in ``state_in`` are rewritten in step 1 from its own positions, so a state's T, M always belong to its X.
 """
@@ -24,12 +25,20 @@ from .tension import edge_tension_forces, edge_tension_rates
 class SemiImplicitSolver:
     """Symplectic Euler for a :class:`~warpnet.Model`: ``step(state_in, state_out, dt)`` advances one substep."""
 
-    def __init__(self, model, *, post_step=()):
+    def __init__(self, model, *, force_terms=(), post_step=()):
         self.model = model
+        self.force_terms = list(force_terms)
+        """Callables ``f(model, state, forces)`` that add external forces [N] (wind, contact...)."""
         self.forces = wp.zeros(model.node_count, dtype=wp.vec3, device=model.device)
         """Scratch node forces [N], shape [node_count], vec3 (the last substep's total force)."""
         self.post_step = list(post_step)
-        """Callables ``f(model, state_in, state_out, dt)`` run after integration (colliders, contact...)."""
+        """Callables ``f(model, state_in, state_out, dt)`` run after integration (colliders...)."""
+
+    @property
+    def in_kernel(self) -> bool:
+        """False if the model or a term evaluates Python on the host each substep (no graph capture then)."""
+        terms = self.force_terms + self.post_step
+        return not self.model.uses_host_drivers and all(getattr(t, "in_kernel", True) for t in terms)
 
     def internal_forces(self, state, forces, *, from_geometry: bool = True) -> None:
         """forces <- F^e + tension forces + bending forces (no gravity or damping)."""
@@ -45,6 +54,8 @@ class SemiImplicitSolver:
         """One substep of length ``dt`` [s] from ``state_in`` to ``state_out`` (distinct states)."""
         model = self.model
         self.internal_forces(state_in, self.forces)
+        for term in self.force_terms:
+            term(model, state_in, self.forces)
         integrate_nodes(model, state_in, self.forces, dt, state_out)
         for driver in model.drivers:
             driver.apply(state_out, None if t_host is None else t_host + dt)
