@@ -56,10 +56,15 @@ class BeamNetwork:
 
     @property
     def flexible_mass(self) -> float:
-        """Mass of the nodes not in the clamp [kg]."""
+        """Mass the network carries for its flexible part [kg]: the free nodes, plus half of the clamp nodes that
+        border a free node (the lumped share of the first flexible elements; exact for the chain's lumping)."""
         free = np.ones(len(self.masses), dtype=bool)
         free[self.clamp] = False
-        return float(self.masses[free].sum())
+        e = self.edges
+        border = np.zeros(len(self.masses), dtype=bool)
+        border[e[free[e[:, 1]] & ~free[e[:, 0]], 0]] = True
+        border[e[free[e[:, 0]] & ~free[e[:, 1]], 1]] = True
+        return float(self.masses[free].sum() + 0.5 * self.masses[border].sum())
 
     def scaled(self, *, mass: float = 1.0, edge: float | np.ndarray = 1.0, elbow: float = 1.0) -> BeamNetwork:
         """A copy with masses, K (scalar or per-edge factors) and J multiplied by the given factors."""

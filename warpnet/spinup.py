@@ -1,0 +1,262 @@
+"""The paper's example (sec. 5): a beam network spun up about z by eq. (52), tip deflection Y(t) in the body frame.
+
+    Y(t) = -sin(theta) x_tip + cos(theta) y_tip,  sampled every 0.01 s on [0, 20] s.
+
+Outputs (in ``out_dir``): ``spin-up-beam.csv`` (t, Y), ``spin-up-beam.png`` (Y(t) with the float64 reference of
+``warpnet/data/spinup_reference.csv`` and the published points), ``spin-up-beam.usdc`` (the network as curves,
+with tensions), and a printed summary.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .beams import PAPER_A, PAPER_E, PAPER_I, PAPER_LENGTH, PAPER_MASS, BeamNetwork, box_beam, chain_beam
+from .calibrate import Calibration, calibrate_beam
+from .constraints import RigidRotation, SpinUp
+from .sim import Simulator
+from .statics import LinearStatics
+
+PUBLISHED = {"Shi et al. 2001": (6.5, -0.573), "Payre 2004": (6.46, -0.568)}
+"""Published largest tip deflections (t [s], Y [m]); Shi's is read off a plot."""
+
+STEM = "spin-up-beam"
+
+
+@dataclass
+class SpinUpResult:
+    t: np.ndarray
+    """Sample times [s]."""
+    Y: np.ndarray
+    """Body-frame tip deflection [m]."""
+    network: BeamNetwork
+    calibration: Calibration | None
+    dt: float
+    """Substep [s]."""
+    wall: float
+    """Wall time of the simulation loop [s]."""
+    substeps: int
+    device: str
+    files: dict = field(default_factory=dict)
+
+    @property
+    def y_min(self) -> float:
+        return float(self.Y.min())
+
+    @property
+    def t_min(self) -> float:
+        return float(self.t[np.argmin(self.Y)])
+
+    def compare(self, reference: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+        """Y_min relative error and RMS difference of the whole curve against the reference."""
+        tr, yr = reference if reference is not None else load_reference()
+        y = np.interp(tr, self.t, self.Y)
+        return {
+            "ref_y_min": float(yr.min()),
+            "ref_t_min": float(tr[np.argmin(yr)]),
+            "y_min_rel_err": float(self.Y.min() / yr.min() - 1.0),
+            "rms": float(np.sqrt(np.mean((y - yr) ** 2))),
+        }
+
+    def summary(self) -> str:
+        net = self.network
+        lines = [
+            f"network: {net.kind}, {len(net.positions)} nodes, {len(net.edges)} edges, {len(net.elbows)} elbows"
+            + (f" ({len(net.positions) + len(net.edges) + len(net.elbows)} relations)" if net.kind == "box" else ""),
+            f"constants: {'calibrated' if self.calibration else 'printed (section 5 law)'}",
+            f"Y_min = {self.y_min:.4f} m at t = {self.t_min:.2f} s"
+            f"  (published: Payre -0.568 m at 6.46 s, Shi et al. -0.573 m at ~6.5 s)",
+        ]
+        try:
+            c = self.compare()
+            lines.append(
+                f"float64 reference: Y_min = {c['ref_y_min']:.4f} m at {c['ref_t_min']:.2f} s; "
+                f"Y_min error {100 * c['y_min_rel_err']:+.2f} %, RMS difference {c['rms']:.4f} m"
+            )
+        except FileNotFoundError:
+            pass
+        lines.append(
+            f"dt = {self.dt:.3g} s, {self.substeps} substeps on {self.device} in {self.wall:.1f} s wall "
+            f"({self.substeps / self.wall:,.0f} substeps/s)"
+        )
+        lines += [f"wrote {p}" for p in self.files.values()]
+        return "\n".join(lines)
+
+
+def load_reference() -> tuple[np.ndarray, np.ndarray]:
+    """The converged float64 Euler-Bernoulli reference (benchmarks/spinup_reference.py): (t, Y)."""
+    with resources.as_file(resources.files("warpnet") / "data" / "spinup_reference.csv") as p:
+        d = np.loadtxt(p, delimiter=",", comments="#", skiprows=2)
+    return d[:, 0], d[:, 1]
+
+
+def beam_network(network: str = "box", constants: str = "calibrated", segments: int | None = None):
+    """The beam network of the run and its calibration (None for the printed constants)."""
+    target = dict(EA=PAPER_E * PAPER_A, EI=PAPER_E * PAPER_I, rhoA=PAPER_MASS / PAPER_LENGTH)
+    if network == "box":
+        net = box_beam(segments or 18)
+    elif network == "chain":
+        net = chain_beam(segments or 40)
+    else:
+        raise ValueError(f"network = {network!r}: expected 'box' or 'chain'")
+    if constants == "printed":
+        return net, None
+    if constants != "calibrated":
+        raise ValueError(f"constants = {constants!r}: expected 'calibrated' or 'printed'")
+    cal = calibrate_beam(net, **target)
+    return cal.network, cal
+
+
+def stable_dt(net: BeamNetwork, safety: float = 0.5) -> float:
+    """``safety`` x the symplectic-Euler limit 2/omega_max of the network linearized at rest [s]."""
+    st = LinearStatics(
+        net.positions, net.edges, net.masses, net.edge_stiffness, _apices(net), net.elbow_stiffness,
+        np.zeros(len(net.elbows)), net.clamp,
+    )  # fmt: skip
+    r = 1.0 / np.sqrt(st.mass)
+    w_max = np.sqrt(np.linalg.eigvalsh(r[:, None] * st.stiffness * r[None, :]).max())
+    return safety * 2.0 / w_max
+
+
+def _apices(net):
+    from .topology import elbow_apices
+
+    return elbow_apices(net.elbows, net.edges)
+
+
+def run_spin_up(
+    network: str = "box",
+    constants: str = "calibrated",
+    *,
+    segments: int | None = None,
+    dt: float | None = None,
+    duration: float = 20.0,
+    sample_dt: float = 0.01,
+    omega: float = 6.0,
+    ramp: float = 15.0,
+    device=None,
+    out_dir: str | os.PathLike | None = ".",
+    usd: bool = True,
+    plot: bool = True,
+    overwrite: bool = False,
+    progress: bool = False,
+) -> SpinUpResult:
+    """Run the spin-up of sec. 5 and write its outputs (``out_dir=None``: nothing written)."""
+    import warp as wp
+
+    if not (duration > 0 and sample_dt > 0):
+        raise ValueError(f"duration = {duration}, sample_dt = {sample_dt}: must be positive")
+    net, cal = beam_network(network, constants, segments)
+    substeps = max(1, int(np.ceil(sample_dt / (dt or stable_dt(net)))))
+    spin = SpinUp(omega, ramp)
+    model = net.model(device, drivers=[RigidRotation(net.clamp, spin)])
+    sim = Simulator(model, dt=sample_dt / substeps, substeps=substeps)
+    frames = int(round(duration / sample_dt))
+
+    paths = {}
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {"csv": out / f"{STEM}.csv"}
+        if plot:
+            paths["png"] = out / f"{STEM}.png"
+        if usd:
+            paths["usd"] = out / f"{STEM}.usdc"
+        for p in paths.values():
+            if p.exists() and not overwrite:
+                raise FileExistsError(f"{p} exists: pass overwrite=True (--overwrite) or another output folder")
+
+    exporter = None
+    if "usd" in paths:
+        from .usd import UsdExporter
+
+        exporter = UsdExporter(
+            paths["usd"], topology_points=net.positions, edges=net.edges, fps=1.0 / sample_dt,
+            edge_width=0.01 if net.kind == "box" else 0.05, color_by="tension", overwrite=overwrite,
+        )  # fmt: skip
+    ys = np.zeros(frames + 1)
+
+    def record(s: Simulator) -> None:
+        x = s.state.positions.numpy()[net.tip]
+        th = spin(s.time)[0]
+        ys[s.frame] = -np.sin(th) * x[0] + np.cos(th) * x[1]
+        if exporter is not None:
+            exporter.write_frame(s.state.positions.numpy(), s.state.velocities.numpy(),
+                                 tensions=s.state.tensions.numpy(), time=s.time)  # fmt: skip
+
+    try:
+        if exporter is not None:
+            exporter.write_frame(net.positions, tensions=sim.state.tensions.numpy(), time=0.0)
+        wp.synchronize_device(model.device)
+        t0 = time.perf_counter()
+        sim.run(frames, record, progress=progress)
+        wp.synchronize_device(model.device)
+        wall = time.perf_counter() - t0
+        if exporter is not None:
+            exporter.close()
+    except BaseException:
+        if exporter is not None:
+            exporter.abort()
+        raise
+    t = sample_dt * np.arange(frames + 1)
+    result = SpinUpResult(t=t, Y=ys, network=net, calibration=cal, dt=sim.dt, wall=wall,
+                          substeps=frames * substeps, device=str(model.device))  # fmt: skip
+    if "csv" in paths:
+        header = (
+            f"spin-up beam tip deflection; network={net.kind}, constants={'calibrated' if cal else 'printed'}, "
+            f"dt={sim.dt:.6g} s\nt,Y"
+        )
+        _atomic(paths["csv"], lambda p: np.savetxt(p, np.column_stack([t, ys]), delimiter=",", header=header,
+                                                   fmt=["%.2f", "%.7g"], comments="# "))  # fmt: skip
+        # the column names must be a plain header line for spreadsheet tools
+        text = paths["csv"].read_text().replace("# t,Y", "t,Y")
+        _atomic(paths["csv"], lambda p: Path(p).write_text(text))
+    if "png" in paths:
+        _atomic(paths["png"], lambda p: plot_spin_up([result], p))
+    result.files = {k: str(v) for k, v in paths.items()}
+    return result
+
+
+def plot_spin_up(results: list[SpinUpResult], path, labels: list[str] | None = None) -> None:
+    """Y(t) of one or more runs with the float64 reference and the published points, to a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=120)
+    try:
+        tr, yr = load_reference()
+        ax.plot(tr, yr, "k-", lw=2.5, alpha=0.35, label="Euler-Bernoulli reference (float64, this repo)")
+    except FileNotFoundError:
+        pass
+    for k, r in enumerate(results):
+        label = labels[k] if labels else f"warpnet {r.network.kind}, {'calibrated' if r.calibration else 'printed'}"
+        ax.plot(r.t, r.Y, lw=1.2, label=label)
+    for name, (tp, yp) in PUBLISHED.items():
+        ax.plot([tp], [yp], "o" if "Shi" in name else "s", ms=7, mfc="none", label=f"{name}: {yp} m at {tp} s")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("tip deflection Y [m] (body frame)")
+    ax.set_title("Spin-up beam (Payre 2004, sec. 5; Shi, McPhee & Heppler 2001)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    plt.close(fig)
+
+
+def _atomic(path: Path, write) -> None:
+    """Write through ``write(tmp)`` to a temporary name beside ``path``, then rename: never a partial file."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write(str(tmp))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
