@@ -56,6 +56,8 @@ class SpinUpResult:
     def compare(self, reference: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
         """Y_min relative error and RMS difference of the whole curve against the reference."""
         tr, yr = reference if reference is not None else load_reference()
+        keep = tr <= self.t[-1] + 1e-9  # compare over the simulated span only
+        tr, yr = tr[keep], yr[keep]
         y = np.interp(tr, self.t, self.Y)
         return {
             "ref_y_min": float(yr.min()),
@@ -76,7 +78,7 @@ class SpinUpResult:
         try:
             c = self.compare()
             lines.append(
-                f"float64 reference: Y_min = {c['ref_y_min']:.4f} m at {c['ref_t_min']:.2f} s; "
+                f"float64 reference over [0, {self.t[-1]:g}] s: Y_min = {c['ref_y_min']:.4f} m at {c['ref_t_min']:.2f} s; "
                 f"Y_min error {100 * c['y_min_rel_err']:+.2f} %, RMS difference {c['rms']:.4f} m"
             )
         except FileNotFoundError:
