@@ -78,7 +78,8 @@ class SpinUpResult:
         try:
             c = self.compare()
             lines.append(
-                f"float64 reference over [0, {self.t[-1]:g}] s: Y_min = {c['ref_y_min']:.4f} m at {c['ref_t_min']:.2f} s; "
+                f"float64 reference over [0, {self.t[-1]:g}] s: Y_min = {c['ref_y_min']:.4f} m at "
+                f"{c['ref_t_min']:.2f} s; "
                 f"Y_min error {100 * c['y_min_rel_err']:+.2f} %, RMS difference {c['rms']:.4f} m"
             )
         except FileNotFoundError:
