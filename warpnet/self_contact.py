@@ -1,0 +1,343 @@
+"""Cloth self-contact: node-node repulsion found with a hash grid, and an optional separating correction (SI units).
+
+A :class:`SelfContact` is a force term of :class:`~warpnet.SemiImplicitSolver` and is off unless added. Every
+substep it rebuilds a :class:`warp.HashGrid` of the node positions (cells of 2 h, h the contact thickness [m]); each
+node, one thread per node, visits its grid neighbours; a pair (i, j) closer than h repels along n = (x_i -
+x_j)/|x_i - x_j| with the penalty force
+
+    f_n = k (h - d) - c (v_i - v_j).n,   c = 2 zeta sqrt(k m_ij),   m_ij = m_i m_j / (m_i + m_j),
+
+clamped at f_n >= 0 (no adhesion). Each node sums its own pairs, so the forces are equal and opposite without
+atomics across threads and no pair list is stored; the cost is O(n) per substep, never all-pairs.
+
+Excluded pairs. Nodes joined by an edge never repel, nor do pairs whose REST distance |X0_i - X0_j| is below
+``exclude_factor`` h (default 2 h: the 1-ring and, for h about the edge length, the 2-ring of a cloth grid).
+Without this rule the neighbours of a node, which sit about one edge length apart at rest, would push against
+the cloth's own stretch and bending springs, and a sharp fold (bend radius about h/2) brings nodes up to about
+1.6 h apart along the cloth within h of each other. The rest positions default to the model's X0, so build the
+model flat and give a folded start as ``model.state(positions=...)`` (or pass ``rest_positions``).
+
+Choose h a little below the edge length a and above a/sqrt(2), so that a node of one layer cannot slip through
+the centre of a square of another (node-node contact only sees nodes). The penalty keeps a dropped layer out of
+another if roughly m v^2 < k h^2 (v < h sqrt(k/m)); :meth:`SelfContact.correct` (a post-step term) pushes any pair
+still closer than ``min_distance`` apart and removes its approach velocity, a safety net for faster impacts.
+
+Graph capture: ``HashGrid.build`` is recorded and replayed by CUDA graphs (the grid is reserved for n points
+first, so a replayed build does not allocate) and, from Warp 1.19, by CPU graphs (NVIDIA/warp#1664; the tests
+compare a replayed run with an eager one), so the term has ``in_kernel = True``. On an older Warp, whose CPU
+graphs skip the build, set ``in_kernel = False`` on the instance.
+
+Cost, measured by ``python -m warpnet.self_contact`` (a 64x64 cloth grid: 4096 nodes, 16,002 edges, 15,624
+straight elbows, a ground collider, 64 substeps a frame replayed as a graph, the cloth collapsed in pleats on the
+ground so contacts are active; Warp 1.19, CPU, whose kernels run on one core; best of interleaved rounds on a
+shared 2-core machine): 1.8 ms per substep without self-contact, 3.7 ms with the force term (about 0.5 ms of it
+the grid build, the rest the neighbour queries), 4.7 ms with the force term and :meth:`SelfContact.correct`
+(a second build and query). So self-contact about doubles the cost of a substep on the CPU.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+import warp as wp
+
+if TYPE_CHECKING:
+    from .model import Model, State
+
+
+@wp.func
+def _excluded(
+    i: int,
+    j: int,
+    rest_positions: wp.array(dtype=wp.vec3),
+    exclude_sq: float,
+    adj_start: wp.array(dtype=wp.int32),
+    adj_nodes: wp.array(dtype=wp.int32),
+) -> bool:
+    r = rest_positions[j] - rest_positions[i]
+    if wp.dot(r, r) < exclude_sq:
+        return True
+    for k in range(adj_start[i], adj_start[i + 1]):
+        if adj_nodes[k] == j:
+            return True
+    return False
+
+
+@wp.kernel
+def _repulsion(
+    # Model:
+    grid: wp.uint64,
+    node_inv_mass: wp.array(dtype=float),
+    rest_positions: wp.array(dtype=wp.vec3),
+    adj_start: wp.array(dtype=wp.int32),
+    adj_nodes: wp.array(dtype=wp.int32),
+    thickness: float,
+    stiffness: float,
+    damping_ratio: float,
+    exclude_sq: float,
+    # State in:
+    positions: wp.array(dtype=wp.vec3),
+    velocities: wp.array(dtype=wp.vec3),
+    # State out:
+    forces: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    x = positions[i]
+    v = velocities[i]
+    w = node_inv_mass[i]
+    f = wp.vec3(0.0)
+    j = int(0)  # noqa: UP018 (a dynamic variable: hash_grid_query_next writes it)
+    query = wp.hash_grid_query(grid, x, thickness)
+    while wp.hash_grid_query_next(query, j):
+        d = x - positions[j]
+        dist_sq = wp.dot(d, d)
+        # candidates are every point of the cells around x: filter by distance first, the cheapest test
+        if j != i and dist_sq < thickness * thickness and dist_sq > 0.0:
+            if not _excluded(i, j, rest_positions, exclude_sq, adj_start, adj_nodes):
+                dist = wp.sqrt(dist_sq)
+                n = d / dist
+                fn = stiffness * (thickness - dist)
+                w_sum = w + node_inv_mass[j]
+                if w_sum > 0.0:
+                    fn = fn - 2.0 * damping_ratio * wp.sqrt(stiffness / w_sum) * wp.dot(v - velocities[j], n)
+                f = f + wp.max(fn, 0.0) * n
+    wp.atomic_add(forces, i, f)
+
+
+@wp.kernel
+def _separation(
+    # Model:
+    grid: wp.uint64,
+    node_inv_mass: wp.array(dtype=float),
+    rest_positions: wp.array(dtype=wp.vec3),
+    adj_start: wp.array(dtype=wp.int32),
+    adj_nodes: wp.array(dtype=wp.int32),
+    min_distance: float,
+    exclude_sq: float,
+    # State in (state_out before the correction):
+    positions: wp.array(dtype=wp.vec3),
+    velocities: wp.array(dtype=wp.vec3),
+    # Out:
+    dx: wp.array(dtype=wp.vec3),
+    dv: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    w = node_inv_mass[i]
+    dx[i] = wp.vec3(0.0)
+    dv[i] = wp.vec3(0.0)
+    if w == 0.0:
+        return
+    x = positions[i]
+    v = velocities[i]
+    sx = wp.vec3(0.0)
+    sv = wp.vec3(0.0)
+    count = float(0.0)  # noqa: UP018 (a dynamic variable for Warp: it changes in the loop)
+    j = int(0)  # noqa: UP018 (a dynamic variable: hash_grid_query_next writes it)
+    query = wp.hash_grid_query(grid, x, min_distance)
+    while wp.hash_grid_query_next(query, j):
+        d = x - positions[j]
+        dist_sq = wp.dot(d, d)
+        if j != i and dist_sq < min_distance * min_distance and dist_sq > 0.0:
+            if not _excluded(i, j, rest_positions, exclude_sq, adj_start, adj_nodes):
+                dist = wp.sqrt(dist_sq)
+                n = d / dist
+                share = w / (w + node_inv_mass[j])  # i's share of the separation, by inverse mass
+                sx = sx + share * (min_distance - dist) * n
+                vn = wp.dot(v - velocities[j], n)
+                if vn < 0.0:
+                    sv = sv - share * vn * n  # remove the approach, inelastic
+                count += 1.0
+    if count > 0.0:
+        # Jacobi: every node moves at once, so each takes the average of its pair corrections (never overshoots)
+        dx[i] = sx / count
+        dv[i] = sv / count
+
+
+@wp.kernel
+def _apply(dx: wp.array(dtype=wp.vec3), dv: wp.array(dtype=wp.vec3), positions: wp.array(dtype=wp.vec3),
+           velocities: wp.array(dtype=wp.vec3)):  # fmt: skip
+    i = wp.tid()
+    positions[i] = positions[i] + dx[i]
+    velocities[i] = velocities[i] + dv[i]
+
+
+def _positive(name: str, value, *, allow_zero: bool = False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: expected a real number") from None
+    if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not allow_zero):
+        raise ValueError(f"{name} = {value!r}: must be a finite number {'>=' if allow_zero else '>'} 0")
+    return x
+
+
+class SelfContact:
+    """Node-node repulsion between non-adjacent nodes of one model (a force term), off unless added.
+
+    ``SemiImplicitSolver(model, force_terms=[sc], post_step=[sc.correct, colliders])`` with ``sc =
+    SelfContact(model, thickness)``; leave ``sc.correct`` out for the penalty alone.
+
+    Args:
+        model: the :class:`~warpnet.Model`.
+        thickness: contact distance h [m]: non-excluded nodes closer than h repel.
+        stiffness: penalty stiffness k [N/m]; default the mean edge stiffness K, so that contacts barely
+            change the stable time step.
+        damping_ratio: zeta of the contact dashpot (per pair, of the pair's reduced mass); 0 = elastic.
+        exclude_factor: pairs whose rest distance is below ``exclude_factor * thickness`` never interact.
+        rest_positions: (n, 3) [m] of that rule; default the model's initial positions X0.
+        min_distance: the distance [m] :meth:`correct` restores between non-excluded pairs (default h / 2).
+        grid_dim: cells per axis of the hash grid (it wraps around, so any size of cloth works); default
+            sqrt(n) clipped to [8, 128].
+    """
+
+    in_kernel = True  # HashGrid.build is captured and replayed in CUDA and (Warp >= 1.19) CPU graphs
+
+    def __init__(
+        self,
+        model: Model,
+        thickness: float,
+        stiffness: float | None = None,
+        *,
+        damping_ratio: float = 0.5,
+        exclude_factor: float = 2.0,
+        rest_positions: np.ndarray | None = None,
+        min_distance: float | None = None,
+        grid_dim: int | None = None,
+    ):
+        n = model.node_count
+        self.model = model
+        self.thickness = _positive("thickness", thickness)
+        if stiffness is None:
+            if model.edge_count == 0 or not model.edge_stiffness_np.mean() > 0.0:
+                raise ValueError("stiffness: needed when the model has no edge stiffness to default to")
+            stiffness = float(model.edge_stiffness_np.mean())
+        self.stiffness = _positive("stiffness", stiffness)
+        self.damping_ratio = _positive("damping_ratio", damping_ratio, allow_zero=True)
+        self.exclude_factor = _positive("exclude_factor", exclude_factor, allow_zero=True)
+        self.min_distance = 0.5 * self.thickness if min_distance is None else _positive("min_distance", min_distance)
+        if self.min_distance > self.thickness:
+            raise ValueError(f"min_distance = {min_distance!r}: must not exceed thickness = {thickness!r}")
+        rest = model.initial_positions if rest_positions is None else np.asarray(rest_positions, dtype=np.float64)
+        if rest.shape != (n, 3) or not np.isfinite(rest).all():
+            raise ValueError(f"rest_positions: expected finite values of shape ({n}, 3), got {rest.shape}")
+        if grid_dim is None:
+            # The grid hashes (wraps around), so it need not cover the cloth; but clearing its dim^3 cells is part
+            # of every build (2 ms for 128^3 on a CPU core), and a sheet of n nodes spans about sqrt(n)/2 cells of
+            # 2 h: sqrt(n) cells per axis keep both the build and the aliased candidates cheap.
+            grid_dim = int(np.clip(np.ceil(math.sqrt(n)), 8, 128))
+        if int(grid_dim) != grid_dim or grid_dim < 1:
+            raise ValueError(f"grid_dim = {grid_dim!r}: must be a positive integer")
+
+        dev = model.device
+        # CSR adjacency of the edges, both directions, for the "joined by an edge" exclusion
+        e = model.edges
+        both = np.concatenate([e, e[:, ::-1]]) if len(e) else np.zeros((0, 2), dtype=np.int64)
+        order = np.argsort(both[:, 0], kind="stable")
+        start = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.bincount(both[:, 0], minlength=n), out=start[1:])
+        self._adj_start = wp.array(start, dtype=wp.int32, device=dev)
+        self._adj_nodes = wp.array(both[order, 1].astype(np.int32), dtype=wp.int32, device=dev)
+        self._rest = wp.array(rest, dtype=wp.vec3, device=dev)
+        self._exclude_sq = float((self.exclude_factor * self.thickness) ** 2)
+        # Cells of 2 h: a query of radius h then visits 2^3 cells instead of 3^3, about twice as fast on a CPU.
+        self._cell = 2.0 * self.thickness
+        self.grid = wp.HashGrid(int(grid_dim), int(grid_dim), int(grid_dim), device=dev)
+        """The :class:`warp.HashGrid` rebuilt every substep."""
+        if n:
+            self.grid.reserve(n)  # so that builds inside a captured graph do not allocate
+        self._dx = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._dv = wp.zeros(n, dtype=wp.vec3, device=dev)
+
+    def __call__(self, model: Model, state: State, forces: wp.array) -> None:
+        """forces += the contact repulsion [N] at ``state``."""
+        if model.node_count == 0:
+            return
+        self.grid.build(state.positions, self._cell)
+        wp.launch(
+            _repulsion,
+            dim=model.node_count,
+            inputs=[self.grid.id, model.node_inv_mass, self._rest, self._adj_start, self._adj_nodes,
+                    self.thickness, self.stiffness, self.damping_ratio, self._exclude_sq,
+                    state.positions, state.velocities],
+            outputs=[forces],
+            device=model.device,
+        )  # fmt: skip
+
+    def correct(self, model: Model, state_in: State, state_out: State, dt: float) -> None:
+        """Post-step: move non-excluded pairs closer than ``min_distance`` apart (by inverse mass) and remove
+        their approach velocity, in ``state_out``."""
+        if model.node_count == 0:
+            return
+        self.grid.build(state_out.positions, self._cell)
+        wp.launch(
+            _separation,
+            dim=model.node_count,
+            inputs=[self.grid.id, model.node_inv_mass, self._rest, self._adj_start, self._adj_nodes,
+                    self.min_distance, self._exclude_sq, state_out.positions, state_out.velocities],
+            outputs=[self._dx, self._dv],
+            device=model.device,
+        )  # fmt: skip
+        wp.launch(_apply, dim=model.node_count, inputs=[self._dx, self._dv],
+                  outputs=[state_out.positions, state_out.velocities], device=model.device)  # fmt: skip
+
+
+__all__ = ["SelfContact"]
+
+
+def _benchmark(side: int = 64, frames: int = 3, rounds: int = 5) -> dict:
+    """Best time per substep [ms] of a side x side cloth crumpled on the ground, without and with self-contact."""
+    import time
+
+    from .colliders import Colliders, Plane
+    from .model import Model
+    from .sim import Simulator
+    from .solver import SemiImplicitSolver
+
+    a = 1.0 / (side - 1)
+    u, v = np.meshgrid(np.arange(side) * a, np.arange(side) * a, indexing="ij")
+    flat = np.stack([u.ravel() - 0.5, v.ravel() - 0.5, np.zeros(u.size)], axis=1)
+    idx = np.arange(side * side).reshape(side, side)
+    edges = np.concatenate([np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
+                            np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
+                            np.stack([idx[:-1, :-1].ravel(), idx[1:, 1:].ravel()], 1),
+                            np.stack([idx[1:, :-1].ravel(), idx[:-1, 1:].ravel()], 1)])  # fmt: skip
+    model = Model.from_arrays(flat, edges, 0.2 / side**2, 50.0, 1e-5, "straight", gravity=(0.0, 0.0, -9.81),
+                              damping=1.0)  # fmt: skip
+    # an accordion of pleats 6 edges long at 75 degrees (an isometry of the flat sheet), just above the ground
+    s = u.ravel()
+    k = np.floor(s / (6 * a) + 1e-9)
+    r = s - k * 6 * a
+    c, z = math.cos(math.radians(75.0)), math.sin(math.radians(75.0))
+    pleat = np.stack([(k * 6 * a + r) * c, flat[:, 1], np.where(k % 2 == 0, r, 6 * a - r) * z + 0.02], axis=1)
+    h = 0.9 * a
+    sc = SelfContact(model, h)
+    ground = Colliders(model, [Plane()], thickness=h / 2)
+    crumpled = model.state(positions=pleat)
+    Simulator(model, dt=1 / 3840, substeps=64, state=crumpled, solver=SemiImplicitSolver(
+        model, force_terms=[sc], post_step=[ground])).run(30)  # fmt: skip
+    variants = {"none": ([], [ground]), "force": ([sc], [ground]), "force+correct": ([sc], [sc.correct, ground])}
+    sims = {}
+    for name, (forces, post) in variants.items():
+        solver = SemiImplicitSolver(model, force_terms=forces, post_step=post)
+        sims[name] = Simulator(model, dt=1 / 3840, substeps=64, state=crumpled.clone(), solver=solver)
+        sims[name].run(2)  # compile and capture
+    out = dict.fromkeys(sims, math.inf)
+    for _ in range(rounds):  # interleaved rounds, the best of each kept: robust to other load on the machine
+        for name, sim in sims.items():
+            wp.synchronize_device(model.device)
+            t0 = time.perf_counter()
+            sim.run(frames)
+            wp.synchronize_device(model.device)
+            out[name] = min(out[name], (time.perf_counter() - t0) / (frames * sim.substeps) * 1e3)
+    return out
+
+
+if __name__ == "__main__":  # python -m warpnet.self_contact [side]: the cost quoted in the module docstring
+    import sys
+
+    wp.config.quiet = True
+    side = int(sys.argv[1]) if len(sys.argv) > 1 else 64
+    for name, ms in _benchmark(side).items():
+        print(f"{side}x{side} on {wp.get_device()}: {name:14s} {ms:.3f} ms per substep")
