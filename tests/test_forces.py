@@ -136,3 +136,45 @@ def test_section5_material_law():
     assert np.allclose(p.masses, [0.5 * 7 * 3 * 2, 0.5 * 7 * 3 * 3, 0.5 * 7 * 3 * 1])
     assert np.allclose(p.edge_stiffness, [2 * 3 / 2, 2 * 3 / 1])
     assert np.allclose(p.elbow_stiffness, [(2 * 5 + 2 * 5) / 3])
+
+
+@pytest.mark.parametrize("cache", [False, True])
+def test_both_elbow_kernels_match_reference(cache, device):
+    import warp as wp
+
+    rng, x, model, net = _case(8, False, device)
+    t = rng.normal(size=model.edge_count)
+    m = rng.normal(size=model.elbow_count)
+    for from_geometry in (False, True):
+        state = model.state(positions=x + rng.normal(scale=0.05, size=x.shape), tensions=t, moments=m)
+        xs = state.positions.numpy().astype(np.float64)
+        forces = wp.zeros(model.node_count, dtype=wp.vec3, device=device)
+        warpnet.SemiImplicitSolver(model, cache_directors=cache).internal_forces(
+            state, forces, from_geometry=from_geometry
+        )
+        # from_geometry: T, M come from the exact laws with the state's offsets; compare with what was written
+        want = ref.rhs_eq43(net, xs, state.tensions.numpy(), state.moments.numpy())
+        assert _rel(forces.numpy(), want) <= RTOL
+
+
+def test_bend_angle_matches_atan2():
+    # the kernels' inlined atan2 against NumPy's, over the whole range and at tiny bends (relative accuracy)
+    import warp as wp
+
+    from warpnet.elbow import _bend_angle
+
+    @wp.kernel
+    def k(s: wp.array(dtype=float), c: wp.array(dtype=float), out: wp.array(dtype=float)):
+        i = wp.tid()
+        out[i] = _bend_angle(s[i], c[i])
+
+    theta = np.concatenate([np.linspace(0.0, np.pi, 20001), np.pi - np.logspace(-7, -1, 200)])
+    s = np.sin(theta).astype(np.float32)
+    c = np.cos(theta).astype(np.float32)
+    out = wp.zeros(len(s), dtype=float, device="cpu")
+    wp.launch(k, dim=len(s), inputs=[wp.array(s), wp.array(c), out], device="cpu")
+    want = np.arctan2(s.astype(np.float64), -c.astype(np.float64))
+    got = out.numpy()
+    assert np.abs(got - want).max() <= 4e-7
+    small = want < 1e-3
+    assert np.abs(got[small] / want[small] - 1.0).max() <= 1e-6

@@ -23,6 +23,58 @@ import warp as wp
 EPS = 1.0e-6
 """Below this |S_p ^ S_q| an elbow is treated as collinear."""
 
+_TAN_PI_8 = 0.41421356237309503
+_TAN_3PI_8 = 2.414213562373095
+
+
+@wp.func
+def _bend_angle(s: float, c: float) -> float:
+    """atan2(s, -c) for s >= 0: the bend phi = pi - theta in [0, pi].
+
+    Inlined Cephes-style atanf (range reduction at tan(pi/8), tan(3pi/8), then a degree-9 odd polynomial, ~2 ulp):
+    about half the cost of the libm call on the CPU, and relative accuracy is kept for small bends (phi ~ s).
+    """
+    x = -c
+    flip = x < 0.0
+    ax = wp.abs(x)
+    base = float(0.0)
+    t = float(0.0)
+    if s > _TAN_3PI_8 * ax:  # |angle from the x axis| in (3pi/8, pi/2]
+        base = 0.5 * wp.pi
+        t = -ax / s
+    elif s > _TAN_PI_8 * ax:  # (pi/8, 3pi/8]
+        base = 0.25 * wp.pi
+        t = (s - ax) / (s + ax)
+    else:
+        t = s / ax
+    z = t * t
+    a = base + t + t * z * (((8.05374449538e-2 * z - 1.38776856032e-1) * z + 1.99777106478e-1) * z - 3.33329491539e-1)
+    if flip:
+        a = wp.pi - a
+    return a
+
+
+@wp.func
+def _elbow_scatter(
+    u: wp.vec3, w: wp.vec3, rp: float, rq: float, stiff: float, m_in: float, rest_bend: float, from_geometry: int
+):
+    """Moment of one elbow and its forces on a_i^p and a_i^q, from the unit vectors u = S_{i->j}, w = S_{i->k}
+    and the inverse lengths rp = 1/l_p, rq = 1/l_q (module docstring)."""
+    s = wp.length(wp.cross(u, w))
+    c = wp.dot(u, w)
+    m = m_in
+    if from_geometry != 0:
+        # eq. (45) integrated exactly: M = M_off - J (theta - theta0) = M_off + J (phi - phi0), phi = pi - theta
+        m = m_in + stiff * (_bend_angle(s, c) - rest_bend)
+    g = float(0.0)
+    if s > EPS:
+        g = m / s
+    elif c < 0.0:
+        g = stiff  # the continuous limit of M / sin(theta) at straight (module docstring)
+    fj = (g * rp) * (c * u - w)  # eq. (17), force on a_i^p
+    fk = (g * rq) * (c * w - u)  # eq. (17), force on a_i^q
+    return m, fj, fk
+
 
 @wp.func
 def _elbow_frame(xi: wp.vec3, xj: wp.vec3, xk: wp.vec3):
@@ -52,29 +104,56 @@ def _elbow_moment_forces(
     forces: wp.array(dtype=wp.vec3),
 ):
     e = wp.tid()
-    i = elbow_node[e][0]
-    j = elbow_node[e][1]
-    k = elbow_node[e][2]
-    u, w, lp, lq, s, c = _elbow_frame(positions[i], positions[j], positions[k])
-    stiff = elbow_stiffness[e]
+    n = elbow_node[e]
+    xi = positions[n[0]]
+    dj = positions[n[1]] - xi
+    dk = positions[n[2]] - xi
+    rp = 1.0 / wp.length(dj)
+    rq = 1.0 / wp.length(dk)
+    m_in = moments[e]
     if from_geometry != 0:
-        # eq. (45) integrated exactly: M = -J (theta - theta0) + M_off, written with the bend phi = pi - theta,
-        # which atan2 gives accurately near straight.
-        phi = wp.atan2(s, -c)
-        m = moment_offset[e] + stiff * (phi - elbow_rest_bend[e])
+        m_in = moment_offset[e]
+    m, fj, fk = _elbow_scatter(dj * rp, dk * rq, rp, rq, elbow_stiffness[e], m_in, elbow_rest_bend[e], from_geometry)
+    if from_geometry != 0:
         moments[e] = m
-    else:
-        m = moments[e]
-    g = 0.0
-    if s > EPS:
-        g = m / s
-    elif c < 0.0:
-        g = stiff  # the continuous limit of M / sin(theta) at straight (module docstring)
-    fj = (g / lp) * (c * u - w)  # eq. (17), force on a_i^p
-    fk = (g / lq) * (c * w - u)  # eq. (17), force on a_i^q
-    wp.atomic_add(forces, j, fj)
-    wp.atomic_add(forces, k, fk)
-    wp.atomic_sub(forces, i, fj + fk)  # eq. (20)-(22), reaction on the apex
+    wp.atomic_add(forces, n[1], fj)
+    wp.atomic_add(forces, n[2], fk)
+    wp.atomic_sub(forces, n[0], fj + fk)  # eqs. (20)-(22), reaction on the apex
+
+
+@wp.kernel
+def _elbow_moment_forces_cached(
+    # Model:
+    elbow_node: wp.array(dtype=wp.vec3i),
+    elbow_edge: wp.array(dtype=wp.vec2i),
+    elbow_stiffness: wp.array(dtype=float),
+    elbow_rest_bend: wp.array(dtype=float),
+    # State in:
+    edge_director: wp.array(dtype=wp.vec4),
+    moment_offset: wp.array(dtype=float),
+    from_geometry: int,
+    # State out:
+    moments: wp.array(dtype=float),
+    forces: wp.array(dtype=wp.vec3),
+):
+    # The same as _elbow_moment_forces, reading (S_p, 1/l_p) that the edge kernel already computed: on the CPU,
+    # where the math and not memory is the cost, this saves two square roots and divisions per elbow.
+    e = wp.tid()
+    n = elbow_node[e]
+    pq = elbow_edge[e]  # +(p + 1) if i = B(p) (so S_{i->j} = +S_p), -(p + 1) if i = E(p)
+    a = edge_director[wp.abs(pq[0]) - 1]
+    b = edge_director[wp.abs(pq[1]) - 1]
+    u = wp.vec3(a[0], a[1], a[2]) * wp.sign(float(pq[0]))
+    w = wp.vec3(b[0], b[1], b[2]) * wp.sign(float(pq[1]))
+    m_in = moments[e]
+    if from_geometry != 0:
+        m_in = moment_offset[e]
+    m, fj, fk = _elbow_scatter(u, w, a[3], b[3], elbow_stiffness[e], m_in, elbow_rest_bend[e], from_geometry)
+    if from_geometry != 0:
+        moments[e] = m
+    wp.atomic_add(forces, n[1], fj)
+    wp.atomic_add(forces, n[2], fk)
+    wp.atomic_sub(forces, n[0], fj + fk)
 
 
 @wp.kernel
@@ -99,13 +178,27 @@ def _elbow_moment_rates(
     rates[e] = r
 
 
-def elbow_moment_forces(model, state, forces: wp.array, *, from_geometry: bool = True) -> None:
+def elbow_moment_forces(
+    model, state, forces: wp.array, *, from_geometry: bool = True, edge_director: wp.array | None = None
+) -> None:
     """Accumulate the bending-moment forces of every elbow into ``forces`` (see the module docstring).
 
     With ``from_geometry`` the moments are first brought up to date with the positions (eq. 45, exact form) and
-    written to ``state.moments``; otherwise the state's moments are used as they are.
+    written to ``state.moments``; otherwise the state's moments are used as they are. ``edge_director``, if given,
+    holds (S_p, 1/l_p) per edge for the current positions (written by the edge kernel) and is read instead of the
+    positions.
     """
     if model.elbow_count == 0:
+        return
+    if edge_director is not None:
+        wp.launch(
+            _elbow_moment_forces_cached,
+            dim=model.elbow_count,
+            inputs=[model.elbow_node, model.elbow_edge, model.elbow_stiffness, model.elbow_rest_bend,
+                    edge_director, state.moment_offset, int(from_geometry)],
+            outputs=[state.moments, forces],
+            device=model.device,
+        )  # fmt: skip
         return
     wp.launch(
         _elbow_moment_forces,

@@ -208,6 +208,16 @@ class Model:
         """Rest length l0_p [m], shape [edge_count], float."""
         self.elbow_node = wp.array(self.elbow_nodes_np.astype(np.int32), dtype=wp.vec3i, device=dev)
         """(i, a_i^p, a_i^q), shape [elbow_count], vec3i."""
+        signed = np.zeros((nb, 2), dtype=np.int32)
+        if nb:
+            for col in (1, 2):
+                p = self.elbows[:, col]
+                sign = np.where(e[p, 0] == self.elbows[:, 0], 1, -1)  # S_{i->a} = +S_p when i = B(p)
+                signed[:, col - 1] = sign * (p + 1)
+        self.elbow_edge = wp.array(signed, dtype=wp.vec2i, device=dev)
+        """(+-(p + 1), +-(q + 1)) per elbow: the edges, signed + when the apex is their first node, shape
+        [elbow_count], vec2i (read by the elbow kernel that uses the edge directors)."""
+        self.edge_director_dummy = wp.zeros(1, dtype=wp.vec4, device=dev)
         self.elbow_stiffness = wp.array(self.elbow_stiffness_np, dtype=wp.float32, device=dev)
         """Flexural rigidity J [N m/rad], shape [elbow_count], float."""
         self.elbow_rest_bend = wp.array(np.pi - theta0, dtype=wp.float32, device=dev)

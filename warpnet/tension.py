@@ -15,9 +15,11 @@ def _edge_tension_forces(
     positions: wp.array(dtype=wp.vec3),
     tension_offset: wp.array(dtype=float),
     from_geometry: int,
+    write_director: int,
     # State out:
     tensions: wp.array(dtype=float),
     forces: wp.array(dtype=wp.vec3),
+    edge_director: wp.array(dtype=wp.vec4),
 ):
     p = wp.tid()
     b = edge_nodes[p][0]
@@ -25,6 +27,8 @@ def _edge_tension_forces(
     d = positions[e] - positions[b]
     length = wp.length(d)
     s = d / length  # primary director S_p, eq. (47)
+    if write_director != 0:
+        edge_director[p] = wp.vec4(s[0], s[1], s[2], 1.0 / length)
     if from_geometry != 0:
         # eq. (44) integrated exactly: T = T_off + K (l - l0), so T never drifts from the geometry.
         t = tension_offset[p] + edge_stiffness[p] * (length - edge_rest_length[p])
@@ -52,20 +56,24 @@ def _edge_tension_rates(
     rates[p] = edge_stiffness[p] * wp.dot(velocities[e] - velocities[b], s)  # eq. (44)
 
 
-def edge_tension_forces(model, state, forces: wp.array, *, from_geometry: bool = True) -> None:
+def edge_tension_forces(
+    model, state, forces: wp.array, *, from_geometry: bool = True, edge_director: wp.array | None = None
+) -> None:
     """Accumulate the tension forces of every edge into ``forces``.
 
     With ``from_geometry`` the tensions are first brought up to date with the positions (eq. 44, exact form) and
-    written to ``state.tensions``; otherwise the state's tensions are used as they are.
+    written to ``state.tensions``; otherwise the state's tensions are used as they are. If ``edge_director`` is
+    given, (S_p, 1/l_p) of every edge is written to it for the elbow kernel.
     """
     if model.edge_count == 0:
         return
+    write = edge_director is not None
     wp.launch(
         _edge_tension_forces,
         dim=model.edge_count,
         inputs=[model.edge_nodes, model.edge_stiffness, model.edge_rest_length,
-                state.positions, state.tension_offset, int(from_geometry)],
-        outputs=[state.tensions, forces],
+                state.positions, state.tension_offset, int(from_geometry), int(write)],
+        outputs=[state.tensions, forces, edge_director if write else model.edge_director_dummy],
         device=model.device,
     )  # fmt: skip
 
