@@ -37,8 +37,8 @@ def _bend_angle(s: float, c: float) -> float:
     x = -c
     flip = x < 0.0
     ax = wp.abs(x)
-    base = float(0.0)
-    t = float(0.0)
+    base = 0.0
+    t = 0.0
     if s > _TAN_3PI_8 * ax:  # |angle from the x axis| in (3pi/8, pi/2]
         base = 0.5 * wp.pi
         t = -ax / s
@@ -66,7 +66,7 @@ def _elbow_scatter(
     if from_geometry != 0:
         # eq. (45) integrated exactly: M = M_off - J (theta - theta0) = M_off + J (phi - phi0), phi = pi - theta
         m = m_in + stiff * (_bend_angle(s, c) - rest_bend)
-    g = float(0.0)
+    g = 0.0
     if s > EPS:
         g = m / s
     elif c < 0.0:
