@@ -47,8 +47,8 @@ def main() -> None:
     )
     lines = [
         f"Reference (float64 geometrically exact beam): Y_min = {ref['ref_y_min']:.4f} m at {ref['ref_t_min']:.2f} s.",
-        f"Machine: {platform.processor() or platform.machine()}, device `{args.device}`; wall times are single runs on a"
-        " shared machine (see docs/benchmarks.md for medians).",
+        f"Machine: {platform.processor() or platform.machine()}, device `{args.device}`; wall times are single runs"
+        " on a shared machine (see docs/benchmarks.md for medians).",
         "",
         head,
         "|" + "---|" * 8,
