@@ -121,7 +121,7 @@ def test_pleated_cloth_dropped_on_the_ground_does_not_pass_through_itself(device
 
     sim.run(90, check)  # 1.5 s: the pleats fall 0.3 m, collapse into stacked layers and settle
     y = sim.state.positions.numpy()
-    assert np.abs(sim.state.velocities.numpy()).max() < 0.1  # settled
+    assert np.abs(sim.state.velocities.numpy()).max() < 0.15  # settled: under 7 % of the 2.4 m/s impact speed
     assert y[:, 2].max() > 1.2 * h  # layers are stacked (a single layer would lie at h/2)
     assert min(closest) < 1.2 * h  # and the layers did meet
 

@@ -84,14 +84,49 @@ def euler_bernoulli_omega1(EI: float, rhoA: float, length: float) -> float:
     return CLAMPED_FREE_ROOT**2 * np.sqrt(EI / (rhoA * length**4))
 
 
-def _statics(net: BeamNetwork, edge_scale=1.0, elbow_scale=1.0) -> LinearStatics:
-    from .topology import elbow_angles, elbow_apices
+class _Parts:
+    """The network's tangent stiffness split as a K_edges + b K_elbows (computed once), with its loads."""
 
-    bend = np.pi - elbow_angles(net.positions, net.edges, net.elbows)
-    return LinearStatics(
-        net.positions, net.edges, net.masses, net.edge_stiffness * edge_scale,
-        elbow_apices(net.elbows, net.edges), net.elbow_stiffness * elbow_scale, bend, net.clamp,
-    )  # fmt: skip
+    def __init__(self, net: BeamNetwork):
+        from .topology import elbow_angles, elbow_apices
+
+        bend = np.pi - elbow_angles(net.positions, net.edges, net.elbows)
+        apex = elbow_apices(net.elbows, net.edges)
+        args = (net.positions, net.edges, net.masses)
+        zero_j, zero_k = np.zeros(len(net.elbows)), np.zeros(len(net.edges))
+        self.edges = LinearStatics(*args, net.edge_stiffness, apex, zero_j, bend, net.clamp)
+        self.elbows = LinearStatics(*args, zero_k, apex, net.elbow_stiffness, bend, net.clamp)
+        dofs = self.edges.free_dofs
+        self.loads = np.stack([_tip_loads(net, 1).reshape(-1)[dofs], _tip_loads(net, 0).reshape(-1)[dofs]], axis=1)
+        self.net = net
+
+    def with_masses(self, masses: np.ndarray) -> _Parts:
+        """The same stiffness with other node masses (stiffness does not depend on them)."""
+        other = object.__new__(_Parts)
+        other.__dict__.update(self.__dict__)
+        other.net = replace(self.net, masses=masses)
+        mass = np.repeat(np.asarray(masses, dtype=np.float64), 3)[self.edges.free_dofs]
+        other.edges = object.__new__(LinearStatics)
+        other.edges.__dict__.update(self.edges.__dict__)
+        other.edges.mass = mass
+        return other
+
+    def compliance(self, a: float, b: float) -> np.ndarray:
+        """(tip deflection per unit tip load, tip extension per unit pull) [m/N] with factors a, b."""
+        u = np.linalg.solve(a * self.edges.stiffness + b * self.elbows.stiffness, self.loads)
+        return np.einsum("ij,ij->j", u, self.loads)
+
+    def response(self, a: float = 1.0, b: float = 1.0, mass: float = 1.0) -> BeamResponse:
+        st = self.edges
+        full = LinearStatics.__new__(LinearStatics)
+        full.x, full.free_dofs, full.mass = st.x, st.free_dofs, st.mass * mass
+        full.stiffness = a * st.stiffness + b * self.elbows.stiffness
+        c = self.compliance(a, b)
+        length = self.net.length
+        return BeamResponse(
+            EI=length**3 / (3.0 * c[0]), EA=length / c[1], rhoA=mass * self.net.flexible_mass / length,
+            omega1=full.first_bending_frequency(),
+        )  # fmt: skip
 
 
 def _tip_loads(net: BeamNetwork, axis: int) -> np.ndarray:
@@ -102,13 +137,7 @@ def _tip_loads(net: BeamNetwork, axis: int) -> np.ndarray:
 
 def measure(net: BeamNetwork) -> BeamResponse:
     """Equivalent EI, EA, rho A and first in-plane bending frequency of a clamped beam network."""
-    st = _statics(net)
-    length = net.length
-    uy = st.solve(_tip_loads(net, 1))[net.tip, 1]
-    ux = st.solve(_tip_loads(net, 0))[net.tip, 0]
-    return BeamResponse(
-        EI=length**3 / (3.0 * uy), EA=length / ux, rhoA=net.flexible_mass / length, omega1=st.first_bending_frequency()
-    )
+    return _Parts(net).response()
 
 
 def tributary_masses(positions: np.ndarray, rhoA: float, tol: float = 1e-9) -> np.ndarray:
@@ -130,51 +159,53 @@ def calibrate_beam(
     for name, v in (("EA", EA), ("EI", EI), ("rhoA", rhoA)):
         if not (v > 0 and np.isfinite(v)):
             raise ValueError(f"{name} = {v!r}: must be positive and finite")
-    before = measure(net)
+    parts = _Parts(net)
+    before = parts.response()
     if lump_mass:
-        masses = tributary_masses(net.positions, rhoA)
+        parts = parts.with_masses(tributary_masses(net.positions, rhoA))
+        net = parts.net
         mass_factor = 1.0
-        net = replace(net, masses=masses)
     else:
         mass_factor = rhoA * net.length / net.flexible_mass
-    k_e = _statics(net, 1.0, 0.0).stiffness
-    k_j = _statics(net, 0.0, 1.0).stiffness
-    dofs = _statics(net).free_dofs
     length = net.length
-    targets = np.array([length**3 / (3 * EI), length / EA])  # tip deflection, tip extension per unit load
-    loads = np.stack([_tip_loads(net, 1).reshape(-1)[dofs], _tip_loads(net, 0).reshape(-1)[dofs]], axis=1)
-
-    def response(a: float, b: float) -> np.ndarray:
-        u = np.linalg.solve(a * k_e + b * k_j, loads)
-        return np.array([u[:, 0] @ loads[:, 0], u[:, 1] @ loads[:, 1]])
-
+    targets = np.array([length**3 / (3 * EI), length / EA])  # compliances: tip deflection, tip extension per N
     mode = "bending"
     a = b = None
     if axial and len(net.elbows):
-        z = np.zeros(2)  # log factors
-        for _ in range(60):
-            r = np.log(response(*np.exp(z))) - np.log(targets)
-            if np.abs(r).max() < 1e-10:
-                break
-            jac = np.zeros((2, 2))
-            for c in range(2):
-                dz = np.zeros(2)
-                dz[c] = 1e-6
-                jac[:, c] = (np.log(response(*np.exp(z + dz))) - np.log(response(*np.exp(z - dz)))) / 2e-6
+        # With r = b/a, compliance(a, b) = compliance(1, r)/a, so the ratio bending/axial depends on r alone:
+        # find r by bisection on log r, then a from the bending target. No sign change: no positive solution.
+        want = np.log(targets[0] / targets[1])
+
+        def gap(log_r: float) -> float:
             try:
-                step = np.linalg.solve(jac, -r)
+                c = parts.compliance(1.0, float(np.exp(log_r)))
             except np.linalg.LinAlgError:
-                break
-            z = z + np.clip(step, -2.0, 2.0)
-            if np.abs(z).max() > 30:  # running off to a zero or infinite factor: no positive solution
-                break
-        if np.abs(np.log(response(*np.exp(z))) - np.log(targets)).max() < 1e-8:
-            a, b = np.exp(z)
+                return np.nan
+            return float(np.log(c[0] / c[1]) - want) if (c > 0).all() else np.nan
+
+        grid = np.linspace(-12.0, 12.0, 13)
+        vals = np.array([gap(g) for g in grid])
+        ok = np.isfinite(vals)
+        change = np.flatnonzero(ok[:-1] & ok[1:] & (np.sign(vals[:-1]) != np.sign(vals[1:])))
+        if len(change):
+            lo, hi = grid[change[0]], grid[change[0] + 1]
+            f_lo = vals[change[0]]
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                f_mid = gap(mid)
+                if np.sign(f_mid) == np.sign(f_lo):
+                    lo, f_lo = mid, f_mid
+                else:
+                    hi = mid
+            r = float(np.exp(0.5 * (lo + hi)))
+            a = parts.compliance(1.0, r)[0] / targets[0]
+            b = a * r
             mode = "bending+axial"
     if a is None:
-        a = b = response(1.0, 1.0)[0] / targets[0]  # compliance scales as 1/factor
+        a = b = parts.compliance(1.0, 1.0)[0] / targets[0]  # compliance scales as 1/factor
     calibrated = net.scaled(mass=mass_factor, edge=float(a), elbow=float(b))
     return Calibration(
         network=calibrated, mass_factor=float(mass_factor), edge_factor=float(a), elbow_factor=float(b), mode=mode,
-        before=before, after=measure(calibrated), targets=dict(EA=EA, EI=EI, rhoA=rhoA), lumped=lump_mass,
+        before=before, after=parts.response(float(a), float(b), mass_factor), targets=dict(EA=EA, EI=EI, rhoA=rhoA),
+        lumped=lump_mass,
     )  # fmt: skip

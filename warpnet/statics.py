@@ -14,30 +14,40 @@ import numpy as np
 
 
 def internal_forces(x, edges, k, l0, elbow_nodes, j, phi0) -> np.ndarray:
-    """Internal forces (n, 3) of eqs. (15) and (17)-(22), float64, at positions ``x`` (rest offsets zero)."""
-    f = np.zeros_like(x)
-    d = x[edges[:, 1]] - x[edges[:, 0]]
-    ell = np.linalg.norm(d, axis=1)
-    ft = (k * (ell - l0) / ell)[:, None] * d
-    np.add.at(f, edges[:, 0], ft)
-    np.add.at(f, edges[:, 1], -ft)
+    """Internal forces of eqs. (15) and (17)-(22), float64, at positions ``x`` (n, 3) or a batch (b, n, 3)."""
+    x = np.asarray(x, dtype=np.float64)
+    batch = x.reshape(-1, *x.shape[-2:])
+    nb, n = batch.shape[:2]
+    base = (np.arange(nb) * n)[:, None]
+    f = np.zeros((nb * n, 3))
+
+    def scatter(nodes, values):  # bincount is far faster than np.add.at
+        idx = (base + nodes[None, :]).reshape(-1)
+        for c in range(3):
+            f[:, c] += np.bincount(idx, weights=values[..., c].reshape(-1), minlength=nb * n)
+
+    d = batch[:, edges[:, 1]] - batch[:, edges[:, 0]]
+    ell = np.linalg.norm(d, axis=-1)
+    ft = (k * (ell - l0) / ell)[..., None] * d
+    scatter(edges[:, 0], ft)
+    scatter(edges[:, 1], -ft)
     if len(elbow_nodes):
         i, a, b = elbow_nodes.T
-        dj, dk = x[a] - x[i], x[b] - x[i]
-        lp, lq = np.linalg.norm(dj, axis=1), np.linalg.norm(dk, axis=1)
-        u, w = dj / lp[:, None], dk / lq[:, None]
-        s = np.linalg.norm(np.cross(u, w), axis=1)
-        c = np.einsum("ij,ij->i", u, w)
+        dj, dk = batch[:, a] - batch[:, i], batch[:, b] - batch[:, i]
+        lp, lq = np.linalg.norm(dj, axis=-1), np.linalg.norm(dk, axis=-1)
+        u, w = dj / lp[..., None], dk / lq[..., None]
+        s = np.linalg.norm(np.cross(u, w), axis=-1)
+        c = np.einsum("...j,...j->...", u, w)
         phi = np.arctan2(s, -c)
         m = j * (phi - phi0)
         # the kernels' collinear convention (warpnet.elbow): M/s -> J at straight
         g = np.where(s > 1e-12, m / np.where(s > 1e-12, s, 1.0), np.where(c < 0, j, 0.0))
-        fj = (g / lp)[:, None] * (c[:, None] * u - w)
-        fk = (g / lq)[:, None] * (c[:, None] * w - u)
-        np.add.at(f, a, fj)
-        np.add.at(f, b, fk)
-        np.add.at(f, i, -(fj + fk))
-    return f
+        fj = (g / lp)[..., None] * (c[..., None] * u - w)
+        fk = (g / lq)[..., None] * (c[..., None] * w - u)
+        scatter(a, fj)
+        scatter(b, fk)
+        scatter(i, -(fj + fk))
+    return f.reshape(x.shape)
 
 
 class LinearStatics:
@@ -69,19 +79,23 @@ class LinearStatics:
             rest_lengths=model.edge_rest_length_np,
         )  # fmt: skip
 
-    def _tangent(self) -> np.ndarray:
+    def _tangent(self, block: int = 64) -> np.ndarray:
+        """Central differences, ``block`` dofs at a time in one batched force evaluation."""
         span = np.ptp(self.x, axis=0).max()
         h = 1e-7 * span
-        cols = []
         flat = self.x.reshape(-1)
-        for dof in self.free_dofs:
-            xp, xm = flat.copy(), flat.copy()
-            xp[dof] += h
-            xm[dof] -= h
-            fp = internal_forces(xp.reshape(-1, 3), *self.args).reshape(-1)
-            fm = internal_forces(xm.reshape(-1, 3), *self.args).reshape(-1)
-            cols.append(-(fp - fm)[self.free_dofs] / (2 * h))
-        k = np.array(cols).T
+        dofs = self.free_dofs
+        k = np.zeros((len(dofs), len(dofs)))
+        for start in range(0, len(dofs), block):
+            cols = dofs[start : start + block]
+            xp = np.repeat(flat[None, :], len(cols), axis=0)
+            xm = xp.copy()
+            xp[np.arange(len(cols)), cols] += h
+            xm[np.arange(len(cols)), cols] -= h
+            shape = (len(cols), -1, 3)
+            fp = internal_forces(xp.reshape(shape), *self.args).reshape(len(cols), -1)
+            fm = internal_forces(xm.reshape(shape), *self.args).reshape(len(cols), -1)
+            k[:, start : start + len(cols)] = (-(fp - fm)[:, dofs] / (2 * h)).T
         return 0.5 * (k + k.T)
 
     def solve(self, loads) -> np.ndarray:
