@@ -1,0 +1,106 @@
+"""The built-in ``drape`` scene at a chosen resolution: per-substep time with and without self-contact, the
+penetration bound (no node inside a collider by more than 1 % of the contact thickness at any frame end) and the
+self-contact bound (no two non-adjacent nodes closer than half the self-contact thickness at the end).
+
+    python benchmarks/bench_drape.py --device cuda:0 --resolution 256 --out out/
+    python benchmarks/bench_drape.py --device cpu --resolution 64 --frames 30
+
+Writes ``drape_<n>.npz`` (final positions, faces) and ``drape_<n>.json`` (timings, bounds) to ``--out``; render the
+npz with ``python benchmarks/render_drape.py``. Timings exclude the per-frame checks (synchronised around
+``Simulator.advance`` only); quote them as medians over frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from warpnet.colliders import Colliders
+from warpnet.scene import builtin_scene
+from warpnet.self_contact import SelfContact
+from warpnet.sim import Simulator
+from warpnet.solver import SemiImplicitSolver
+
+
+def _scene(resolution: int):
+    sc = builtin_scene("drape")
+    old = sc.network["nx"] - 1
+    over = {"network.nx": resolution, "network.ny": resolution}
+    if resolution - 1 > old:
+        over["integrator.substeps"] = int(np.ceil(sc.integrator["substeps"] * (resolution - 1) / old))
+    return sc.with_overrides(over)
+
+
+def run(resolution: int, device: str, frames: int | None, self_contact: bool) -> dict:
+    sc = _scene(resolution)
+    model, solver, sim = sc.build(device)
+    if not self_contact:
+        terms = [t for t in solver.force_terms if not isinstance(t, SelfContact)]
+        post = [t for t in solver.post_step if not isinstance(getattr(t, "__self__", None), SelfContact)]
+        solver = SemiImplicitSolver(model, force_terms=terms, post_step=post)
+        sim = Simulator(model, dt=sim.dt, substeps=sim.substeps, solver=solver)
+    colliders = next(t for t in solver.post_step if isinstance(t, Colliders))
+    contact = next((t for t in solver.force_terms if isinstance(t, SelfContact)), None)
+    n_frames = sc.frames if frames is None else frames
+    times, worst = [], 0.0
+    thickness = float(np.min(colliders.thickness.numpy()))
+    for _ in range(n_frames):
+        wp.synchronize_device(model.device)
+        t0 = time.perf_counter()
+        sim.advance()
+        wp.synchronize_device(model.device)
+        times.append((time.perf_counter() - t0) / sim.substeps)
+        worst = max(worst, float(colliders.penetration(sim.state).max()))
+    x = sim.state.positions.numpy().astype(np.float64)
+    out = dict(
+        resolution=resolution, device=str(model.device), self_contact=self_contact, frames=n_frames,
+        substeps_per_frame=sim.substeps, dt=sim.dt, nodes=model.node_count, edges=model.edge_count,
+        elbows=model.elbow_count, us_per_substep_median=1e6 * float(np.median(times[1:] or times)),
+        us_per_substep_first_frame=1e6 * times[0], max_penetration_over_thickness=worst / thickness,
+        penetration_bound_ok=bool(worst <= 0.01 * thickness),
+    )  # fmt: skip
+    if contact is not None:
+        try:
+            from scipy.spatial import cKDTree
+
+            h = float(contact.thickness)
+            pairs = cKDTree(x).query_pairs(0.5 * h, output_type="ndarray")
+            joined = set(map(tuple, model.edges.tolist()))
+            bad = [p for p in np.sort(pairs, axis=1).tolist() if tuple(p) not in joined] if len(pairs) else []
+            out["self_contact_pairs_closer_than_half_thickness"] = len(bad)
+        except ImportError:
+            pass
+    out["_positions"], out["_faces"] = x, model.faces
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--resolution", type=int, default=64)
+    ap.add_argument("--frames", type=int, default=None, help="default: the scene's whole 3 s")
+    ap.add_argument("--only", choices=["with", "without"], default=None, help="run one variant only")
+    ap.add_argument("--out", default=".")
+    args = ap.parse_args()
+    wp.config.quiet = True
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    variants = [False, True] if args.only is None else [args.only == "with"]
+    for sc in variants:
+        r = run(args.resolution, args.device, args.frames, sc)
+        x, f = r.pop("_positions"), r.pop("_faces")
+        if sc or args.only == "without":
+            np.savez_compressed(out / f"drape_{args.resolution}.npz", positions=x, faces=f)
+        results.append(r)
+        print(json.dumps(r), flush=True)
+    (out / f"drape_{args.resolution}.json").write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
