@@ -1,0 +1,298 @@
+"""Shared helpers of the warpnet benchmarks: cloth-grid topology (NumPy, vectorised), timing, machine names,
+the memory-bandwidth floor of a substep and a log-log fit.
+
+Nothing here imports Newton; ``bench_cloth.py`` builds the peer models from these arrays so that both engines get
+the very same nodes, edges, triangles and masses.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import subprocess
+import time
+from collections.abc import Callable
+
+import numpy as np
+import warp as wp
+
+# ---------------------------------------------------------------------------------------------------------------
+# Machine description
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def cpu_model_name() -> str:
+    """The CPU's model name (from /proc/cpuinfo, else lscpu, else platform)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
+        for line in out.splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def machine_info(device) -> dict:
+    """What ran the benchmark: CPU model and core count, the Warp device, Warp / NumPy / Python versions."""
+    dev = wp.get_device(device)
+    info = {
+        "cpu": cpu_model_name(),
+        "cpu_count": os.cpu_count(),
+        "device": str(dev),
+        "device_name": dev.name,
+        "warp": wp.config.version,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+    if dev.is_cuda:
+        info["cuda_arch"] = dev.arch
+        info["device_memory_gib"] = round(dev.total_memory / 2**30, 1)
+    else:
+        info["note"] = "Warp runs CPU kernels on one thread: the core count does not change kernel time"
+    return info
+
+
+def source_info() -> dict:
+    """Which warpnet was timed: the git HEAD, whether warpnet/ differs from it, and a hash of warpnet/*.py (other
+    people edit the core while benchmarks run)."""
+    import hashlib
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = {}
+    try:
+        out["git_head"] = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                         text=True, check=False).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "-C", root, "status", "--porcelain", "--", "warpnet"], capture_output=True,
+                               text=True, check=False).stdout.strip()  # fmt: skip
+        out["warpnet_dirty"] = bool(dirty)
+    except OSError:
+        pass
+    h = hashlib.sha1()
+    pkg = os.path.join(root, "warpnet")
+    for name in sorted(os.listdir(pkg)) if os.path.isdir(pkg) else []:
+        if name.endswith(".py"):
+            with open(os.path.join(pkg, name), "rb") as f:
+                h.update(name.encode() + f.read())
+    out["warpnet_sources_sha1"] = h.hexdigest()[:12]
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Cloth grid topology
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def cloth_grid(n: int, spacing: float, *, shear: bool = False):
+    """A square n x n cloth in the z = 0 plane.
+
+    Node (row r, column c) has index r n + c and sits at (c h, r h, 0): the ordering and placement of Newton's
+    ``ModelBuilder.add_cloth_grid`` (vertex y (dim_x + 1) + x at (x cell_x, y cell_y, 0)). Returns
+
+    * ``positions`` (n^2, 3) float64;
+    * ``edges`` (m, 2) int64, B < E, sorted by (B, E): the structural edges along x and y, plus both diagonals of
+      every cell with ``shear``;
+    * ``triangles`` (2 (n-1)^2, 3) int64: add_cloth_grid's split of cell (v0, v1, v2, v3) into (v0, v1, v3) and
+      (v1, v2, v3), counter-clockwise seen from +z;
+    * ``top`` the indices of the row y = (n - 1) h, the pinned edge ("fix_top" in Newton).
+    """
+    if n < 2:
+        raise ValueError(f"n = {n}: a cloth grid needs at least 2 x 2 nodes")
+    idx = np.arange(n * n, dtype=np.int64).reshape(n, n)
+    c, r = np.meshgrid(np.arange(n), np.arange(n))
+    positions = np.stack([c.ravel() * spacing, r.ravel() * spacing, np.zeros(n * n)], axis=1)
+    pairs = [
+        np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], axis=1),  # along x
+        np.stack([idx[:-1, :].ravel(), idx[1:, :].ravel()], axis=1),  # along y
+    ]
+    if shear:
+        pairs.append(np.stack([idx[:-1, :-1].ravel(), idx[1:, 1:].ravel()], axis=1))
+        pairs.append(np.stack([idx[:-1, 1:].ravel(), idx[1:, :-1].ravel()], axis=1))
+    edges = np.sort(np.concatenate(pairs), axis=1)
+    edges = edges[np.lexsort((edges[:, 1], edges[:, 0]))]
+    v0, v1 = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    v2, v3 = idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    # add_cloth_grid emits, cell by cell (row-major), [v0, v1, v3] then [v1, v2, v3].
+    triangles = np.stack([np.stack([v0, v1, v3], 1), np.stack([v1, v2, v3], 1)], axis=1).reshape(-1, 3)
+    return positions, edges, triangles, idx[-1].copy()
+
+
+def mesh_bending_edges(triangles: np.ndarray) -> np.ndarray:
+    """Newton's bending-edge table [o0, o1, v0, v1] of a manifold triangle mesh, vectorised.
+
+    Reproduces ``newton.utils.MeshAdjacency(triangles).edge_indices`` (rows in first-occurrence order of triangle
+    traversal, (v0, v1) in the winding of the first triangle, o0 its opposite vertex, o1 the other triangle's
+    opposite vertex or -1 on the boundary) without its per-entry Python loop, which takes minutes at 2048^2.
+    ``bench_cloth.py --self-check`` compares the two.
+    """
+    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    a = tris.reshape(-1)
+    b = np.roll(tris, -1, axis=1).reshape(-1)
+    opp = np.roll(tris, -2, axis=1).reshape(-1)
+    stride = int(tris.max()) + 1
+    key = np.minimum(a, b) * stride + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")  # within one key, entries stay in traversal order
+    ks = key[order]
+    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    count = np.diff(np.r_[start, len(ks)])
+    if (count > 2).any():
+        raise ValueError("non-manifold triangle mesh: an edge is shared by more than two triangles")
+    first = order[start]
+    second = np.where(count == 2, order[np.minimum(start + 1, len(ks) - 1)], -1)
+    out = np.empty((len(first), 4), dtype=np.int64)
+    out[:, 0] = opp[first]
+    out[:, 1] = np.where(second >= 0, opp[np.maximum(second, 0)], -1)
+    out[:, 2] = a[first]
+    out[:, 3] = b[first]
+    return out[np.argsort(first, kind="stable")]
+
+
+def fast_elbows(positions: np.ndarray, edges: np.ndarray, policy: str = "all", straight_tol: float = 1e-3):
+    """The elbows (i, p, q), p > q, that ``warpnet.enumerate_elbows(positions, edges, policy)`` returns, in the
+    same order (by i, p, q), vectorised over nodes of equal degree (warpnet's loops over nodes in Python, which is
+    slow for 4M-node grids). ``edges`` must already be oriented B < E (``cloth_grid`` does that)."""
+    if policy == "none" or len(edges) == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    n = len(positions)
+    node = np.concatenate([edges[:, 0], edges[:, 1]])
+    edge = np.concatenate([np.arange(len(edges)), np.arange(len(edges))])
+    order = np.lexsort((edge, node))
+    node, edge = node[order], edge[order]
+    starts = np.searchsorted(node, np.arange(n + 1))
+    deg = np.diff(starts)
+    blocks = []
+    for d in np.unique(deg[deg >= 2]):
+        nodes = np.flatnonzero(deg == d)
+        inc = edge[starts[nodes][:, None] + np.arange(d)[None, :]]  # (nodes, d), sorted edge ids
+        q, p = np.triu_indices(d, k=1)  # q < p, ordered as warpnet's all_elbows
+        blocks.append(np.stack([np.repeat(nodes, len(p)), inc[:, p].ravel(), inc[:, q].ravel()], axis=1).reshape(-1, 3))
+    if not blocks:
+        return np.zeros((0, 3), dtype=np.int64)
+    el = np.concatenate(blocks)
+    # warpnet orders by node, then by the position of (p, q) in np.triu_indices over the sorted incident edges;
+    # within one node the blocks above are already in that order, so a stable sort on the node suffices.
+    el = el[np.argsort(el[:, 0], kind="stable")]
+    if policy == "straight":
+        i, p, q = el[:, 0], el[:, 1], el[:, 2]
+        j = np.where(edges[p, 0] == i, edges[p, 1], edges[p, 0])
+        k = np.where(edges[q, 0] == i, edges[q, 1], edges[q, 0])
+        u = positions[j] - positions[i]
+        w = positions[k] - positions[i]
+        theta = np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w))
+        el = el[np.pi - theta <= straight_tol]
+    elif policy != "all":
+        raise ValueError(f"policy {policy!r}: expected 'all', 'straight' or 'none'")
+    return el.astype(np.int64)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Timing
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def time_runs(run: Callable[[], None], reset: Callable[[], None], device, repeats: int) -> list[tuple[float, float]]:
+    """(wall-clock, thread CPU) seconds of ``run()`` for each of ``repeats`` runs, each bracketed by
+    ``wp.synchronize_device`` (``reset()`` runs before each, outside the timing).
+
+    Warp runs CPU kernels synchronously on the calling thread, so on the CPU the thread's CPU time is the work
+    itself, without the time the OS gave to other processes: on a shared, loaded machine it is the fairer clock.
+    On CUDA only the wall clock means anything (the thread mostly waits)."""
+    times = []
+    for _ in range(repeats):
+        reset()
+        wp.synchronize_device(device)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        run()
+        wp.synchronize_device(device)
+        times.append((time.perf_counter() - t0, time.thread_time() - c0))
+    return times
+
+
+def work_clock(device) -> Callable[[], float]:
+    """The clock that measures a Warp run's work: the thread's CPU time on the CPU (see ``time_runs``), the wall
+    clock on CUDA."""
+    return time.perf_counter if wp.get_device(device).is_cuda else time.thread_time
+
+
+def median(xs) -> float:
+    return float(statistics.median(xs))
+
+
+def loglog_slope(x, y) -> float:
+    """Least-squares slope of log(y) against log(x) (1 = linear scaling); nan with fewer than two points."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)[0])
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Memory-bandwidth floor
+# ---------------------------------------------------------------------------------------------------------------
+
+# The fewest bytes one warpnet substep (SemiImplicitSolver.step, float32, vec3 = 12 B, index = 4 B) must move if
+# every input were read exactly once and every output written exactly once (perfect caching of the gathers, no
+# atomics traffic, no scratch re-reads). Anything a real kernel moves beyond this (re-reading X[B], X[E] per edge
+# from DRAM, read-modify-write of F by atomics, the zero-fill of F) is excluded, so achieved / copy bandwidth is an
+# upper bound on how close to the hardware a substep runs.
+BYTES_PER_NODE = {
+    "X read": 12,  # positions, read by the force pass and the integrator (once)
+    "V read": 12,  # velocities
+    "inv_mass read": 4,
+    "F written": 12,  # the force pass's output ...
+    "F read": 12,  # ... the integrator's input (a fused kernel could keep F in registers; we count it)
+    "X written": 12,
+    "V written": 12,
+}
+BYTES_PER_EDGE = {
+    "edge nodes (2 x int32) read": 8,
+    "K read": 4,
+    "l0 read": 4,
+    "T_off read": 4,
+    "T written": 4,
+}
+BYTES_PER_ELBOW = {
+    "elbow nodes (3 x int32) read": 12,
+    "J read": 4,
+    "rest bend read": 4,
+    "M_off read": 4,
+    "M written": 4,
+}
+
+
+def substep_bytes_floor(nodes: int, edges: int, elbows: int) -> int:
+    """The byte floor of one warpnet substep (see ``BYTES_PER_NODE`` / ``_EDGE`` / ``_ELBOW``)."""
+    return (
+        nodes * sum(BYTES_PER_NODE.values())
+        + edges * sum(BYTES_PER_EDGE.values())
+        + elbows * sum(BYTES_PER_ELBOW.values())
+    )
+
+
+def copy_bandwidth(device, nbytes: int = 1 << 30, copies: int = 10, repeats: int = 5) -> float:
+    """Measured device-to-device copy bandwidth [B/s] of ``wp.copy`` between two ``nbytes`` buffers, counting
+    read + write (2 nbytes per copy): the best of ``repeats`` timings of ``copies`` back-to-back copies."""
+    count = nbytes // 4
+    src = wp.ones(count, dtype=wp.float32, device=device)
+    dst = wp.zeros(count, dtype=wp.float32, device=device)
+    wp.copy(dst, src)
+    wp.synchronize_device(device)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(copies):
+            wp.copy(dst, src)
+        wp.synchronize_device(device)
+        best = min(best, (time.perf_counter() - t0) / copies)
+    del src, dst
+    return 2.0 * count * 4 / best
