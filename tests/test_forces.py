@@ -172,7 +172,7 @@ def test_bend_angle_matches_atan2():
     s = np.sin(theta).astype(np.float32)
     c = np.cos(theta).astype(np.float32)
     out = wp.zeros(len(s), dtype=float, device="cpu")
-    wp.launch(k, dim=len(s), inputs=[wp.array(s), wp.array(c), out], device="cpu")
+    wp.launch(k, dim=len(s), inputs=[wp.array(s, device="cpu"), wp.array(c, device="cpu"), out], device="cpu")
     want = np.arctan2(s.astype(np.float64), -c.astype(np.float64))
     got = out.numpy()
     assert np.abs(got - want).max() <= 4e-7
