@@ -71,14 +71,14 @@ def build_warpnet(grid, policy: str, args, device):
 class WarpnetRunner:
     """``run_plain`` / ``run_graph`` advance ``substeps`` substeps from the initial state that ``reset`` restores."""
 
-    def __init__(self, model, dt: float, substeps: int):
+    def __init__(self, model, dt: float, substeps: int, accumulate: str = "scatter"):
         self.model, self.dt, self.substeps = model, dt, substeps
         self.initial = model.state()
         # plain: the solver's step in a Python loop, two states swapped
-        self.solver = warpnet.SemiImplicitSolver(model)
+        self.solver = warpnet.SemiImplicitSolver(model, accumulate=accumulate)
         self.s = [self.initial.clone(), self.initial.clone()]
         # graph: warpnet's own Simulator, which records the frame's substep loop as a (CUDA or CPU) graph
-        self.sim = warpnet.Simulator(model, dt=dt, substeps=substeps, state=self.initial.clone(),
+        self.sim = warpnet.Simulator(model, dt=dt, substeps=substeps, state=self.initial.clone(), solver=self.solver,
                                      use_graph=True, check_finite=False)  # fmt: skip
 
     def reset_plain(self):
@@ -246,7 +246,7 @@ def bench_size(n: int, args, device, results: list, checks: list) -> None:
     for policy in args.policies:
         tb = time.perf_counter()
         model = build_warpnet(grid, policy, args, device)
-        runner = WarpnetRunner(model, args.dt, args.substeps)
+        runner = WarpnetRunner(model, args.dt, args.substeps, args.accumulate)
         runner.warm()
         row = {
             "n": n, "nodes": nodes, "engine": "warpnet", "variant": policy,
@@ -393,7 +393,8 @@ def print_tables(meta: dict, results: list, rat: list, slp: list, checks: list, 
     if "cpu" in clocks:
         print("(wall = wall clock; cpu = the thread's CPU time, which leaves out time the OS gave other processes)")
     print(f"cloth: spacing {meta['spacing']} m, node mass {meta['mass']} kg, K {meta['K']} N/m, J {meta['J']} N m/rad, "
-          f"dt {meta['dt']} s, gravity {meta['gravity']} m/s^2, top row pinned, shear={meta['shear']}")  # fmt: skip
+          f"dt {meta['dt']} s, gravity {meta['gravity']} m/s^2, top row pinned, shear={meta['shear']}, "
+          f"warpnet accumulate={meta.get('accumulate', 'scatter')}")  # fmt: skip
     hdr = f"{'n':>5} {'nodes':>9} {'engine / variant':<18} {'edges':>10} {'elbows':>16} {'elements':>10}"
     for mode in modes:
         for clock in clocks:
@@ -513,7 +514,7 @@ def profile(n: int, args, device) -> dict:
     prof["empty launch"] = time_calls([("wp.launch of an empty kernel, dim=1", lambda: wp.launch(
         _noop, dim=1, inputs=[dummy], device=device))], device, 1000)  # fmt: skip
     for policy in args.policies:
-        r = WarpnetRunner(build_warpnet(grid, policy, args, device), args.dt, args.substeps)
+        r = WarpnetRunner(build_warpnet(grid, policy, args, device), args.dt, args.substeps, args.accumulate)
         r.warm()
 
         def step(r=r):
@@ -564,7 +565,8 @@ def beam_throughput(args, device) -> list:
         for label, use_graph, check in (("plain", False, False), ("graph", True, False),
                                         ("graph + check_finite", True, True)):  # fmt: skip
             sim = warpnet.Simulator(model, dt=dt, substeps=args.beam_substeps, use_graph=use_graph,
-                                    check_finite=check)  # fmt: skip
+                                    check_finite=check,
+                                    solver=warpnet.SemiImplicitSolver(model, accumulate=args.accumulate))  # fmt: skip
             sim.run(2)  # load modules, record the graph
             wp.synchronize_device(device)
             rates, cpu_rates = [], []
@@ -705,6 +707,8 @@ def main(argv=None) -> int:
     p.add_argument("--modes", nargs="+", default=["plain", "graph"], choices=["plain", "graph"])
     p.add_argument("--shear", action="store_true", help="add both diagonals of every cell (edges and springs)")
     p.add_argument("--no-newton", action="store_true", help="time warpnet only")
+    p.add_argument("--accumulate", choices=["scatter", "gather"], default="scatter",
+                   help="warpnet's force accumulation: atomic scatter (default) or the node-centric gather option")
     p.add_argument("--spacing", type=float, default=0.01, help="grid spacing [m]")
     p.add_argument("--mass", type=float, default=1e-3, help="node mass [kg]")
     p.add_argument("--K", type=float, default=1e3, help="edge / spring stiffness [N/m] (also Newton tri_ke, tri_ka)")
@@ -731,7 +735,7 @@ def main(argv=None) -> int:
     if args.sizes is None:
         args.sizes = [32, 64, 128, 256, 512, 1024, 2048] if device.is_cuda else [32, 64, 128, 256]
     meta = {k: getattr(args, k) for k in ("repeats", "substeps", "spacing", "mass", "K", "J", "dt", "gravity",
-                                          "shear", "sizes", "policies", "modes")}  # fmt: skip
+                                          "shear", "sizes", "policies", "modes", "accumulate")}  # fmt: skip
     meta["command"] = " ".join(["python", "benchmarks/bench_cloth.py", *(sys.argv[1:] if argv is None else argv)])
     meta["machine"] = common.machine_info(device)
     meta["source"] = common.source_info()

@@ -146,3 +146,33 @@ def test_spin_up_profile_continuous_at_Ts():
     h = 1e-6
     for t in (1.0, 7.5, 14.9, 16.0):
         assert s(t)[1] == pytest.approx((s(t + h)[0] - s(t - h)[0]) / (2 * h), rel=1e-6)
+
+
+def test_gather_substep_matches_scatter(device):
+    # the node-centric option must follow the same trajectory as the default atomic scatter, with every term on
+    rng = np.random.default_rng(21)
+    x, e = ref.random_network(rng, n=16, extra_edges=14)
+    forces = rng.normal(scale=0.1, size=x.shape)
+    rot = warpnet.RigidRotation(nodes=[0], angle=warpnet.SpinUp(2.0, 0.5))
+    model = warpnet.Model.from_arrays(
+        x, e, rng.uniform(0.5, 1.5, len(x)), 80.0, 0.7, "all", device, pinned=[1], gravity=(0, 0, -9.81),
+        node_forces=forces, damping=0.3, drivers=[rot],
+    )  # fmt: skip
+    v = rng.normal(scale=0.2, size=x.shape)
+    runs = []
+    for mode in ("scatter", "gather"):
+        state = model.state(velocities=v, tensions=np.full(model.edge_count, 0.5))  # prestressed
+        sim = warpnet.Simulator(model, dt=5e-4, substeps=100, state=state,
+                                solver=warpnet.SemiImplicitSolver(model, accumulate=mode))  # fmt: skip
+        sim.run(5)
+        runs.append((sim.state.positions.numpy(), sim.state.tensions.numpy(), sim.state.moments.numpy()))
+    (xa, ta, ma), (xb, tb, mb) = runs
+    assert np.abs(xa - xb).max() <= 1e-5 * np.abs(xa).max()
+    assert np.abs(ta - tb).max() <= 1e-4 * np.abs(ta).max()
+    assert np.abs(ma - mb).max() <= 1e-4 * np.abs(ma).max()
+
+
+def test_accumulate_option_is_checked():
+    model = warpnet.Model.from_arrays([[0.0, 0, 0], [1.0, 0, 0]], [[0, 1]], 1.0, 1.0, device="cpu")
+    with pytest.raises(ValueError, match="accumulate = 'atomic'"):
+        warpnet.SemiImplicitSolver(model, accumulate="atomic")

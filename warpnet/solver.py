@@ -25,8 +25,20 @@ from .tension import edge_tension_forces, edge_tension_rates
 class SemiImplicitSolver:
     """Symplectic Euler for a :class:`~warpnet.Model`: ``step(state_in, state_out, dt)`` advances one substep."""
 
-    def __init__(self, model, *, force_terms=(), post_step=(), cache_directors: bool | None = None):
+    def __init__(
+        self, model, *, force_terms=(), post_step=(), cache_directors: bool | None = None, accumulate: str = "scatter"
+    ):
+        if accumulate not in ("scatter", "gather"):
+            raise ValueError(f"accumulate = {accumulate!r}: expected 'scatter' (atomic adds, default) or 'gather'")
         self.model = model
+        self.accumulate = accumulate
+        """"scatter": one thread per edge and per elbow with atomic adds (default); "gather": one thread per node
+        summing its edges and elbows, fused with the integration (warpnet.gather)."""
+        self._adjacency = None
+        if accumulate == "gather":
+            from .gather import Adjacency
+
+            self._adjacency = Adjacency(model)
         if cache_directors is None:
             cache_directors = model.device.is_cpu
         self.edge_director = None
@@ -60,10 +72,23 @@ class SemiImplicitSolver:
     def step(self, state_in, state_out, dt: float, t_host: float | None = None) -> None:
         """One substep of length ``dt`` [s] from ``state_in`` to ``state_out`` (distinct states)."""
         model = self.model
-        self.internal_forces(state_in, self.forces)
-        for term in self.force_terms:
-            term(model, state_in, self.forces)
-        integrate_nodes(model, state_in, self.forces, dt, state_out)
+        if self._adjacency is not None:
+            from .gather import gather_substep
+
+            has_external = model.node_force is not None or bool(self.force_terms)
+            if has_external:
+                if model.node_force is not None:
+                    wp.copy(self.forces, model.node_force)
+                else:
+                    self.forces.zero_()
+                for term in self.force_terms:
+                    term(model, state_in, self.forces)
+            gather_substep(model, self._adjacency, state_in, self.forces, has_external, dt, state_out)
+        else:
+            self.internal_forces(state_in, self.forces)
+            for term in self.force_terms:
+                term(model, state_in, self.forces)
+            integrate_nodes(model, state_in, self.forces, dt, state_out)
         for driver in model.drivers:
             driver.apply(state_out, None if t_host is None else t_host + dt)
         for term in self.post_step:
