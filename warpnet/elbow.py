@@ -77,16 +77,13 @@ def _elbow_scatter(
 
 
 @wp.func
-def _elbow_frame(xi: wp.vec3, xj: wp.vec3, xk: wp.vec3):
+def _elbow_arms(xi: wp.vec3, xj: wp.vec3, xk: wp.vec3):
+    """u = S_{i->j}, w = S_{i->k} and the inverse lengths 1/l_p, 1/l_q of an elbow's two edges."""
     dj = xj - xi
     dk = xk - xi
-    lp = wp.length(dj)
-    lq = wp.length(dk)
-    u = dj / lp
-    w = dk / lq
-    s = wp.length(wp.cross(u, w))
-    c = wp.dot(u, w)
-    return u, w, lp, lq, s, c
+    rp = 1.0 / wp.length(dj)
+    rq = 1.0 / wp.length(dk)
+    return dj * rp, dk * rq, rp, rq
 
 
 @wp.kernel
@@ -105,15 +102,11 @@ def _elbow_moment_forces(
 ):
     e = wp.tid()
     n = elbow_node[e]
-    xi = positions[n[0]]
-    dj = positions[n[1]] - xi
-    dk = positions[n[2]] - xi
-    rp = 1.0 / wp.length(dj)
-    rq = 1.0 / wp.length(dk)
+    u, w, rp, rq = _elbow_arms(positions[n[0]], positions[n[1]], positions[n[2]])
     m_in = moments[e]
     if from_geometry != 0:
         m_in = moment_offset[e]
-    m, fj, fk = _elbow_scatter(dj * rp, dk * rq, rp, rq, elbow_stiffness[e], m_in, elbow_rest_bend[e], from_geometry)
+    m, fj, fk = _elbow_scatter(u, w, rp, rq, elbow_stiffness[e], m_in, elbow_rest_bend[e], from_geometry)
     if from_geometry != 0:
         moments[e] = m
     wp.atomic_add(forces, n[1], fj)
@@ -168,12 +161,14 @@ def _elbow_moment_rates(
     i = elbow_node[e][0]
     j = elbow_node[e][1]
     k = elbow_node[e][2]
-    u, w, lp, lq, s, c = _elbow_frame(positions[i], positions[j], positions[k])
+    u, w, rp, rq = _elbow_arms(positions[i], positions[j], positions[k])
+    s = wp.length(wp.cross(u, w))
+    c = wp.dot(u, w)
     r = 0.0
     if s > EPS:
         vi = velocities[i]
         # d(theta)/dt = grad_j theta . (V_j - V_i) + grad_k theta . (V_k - V_i); eq. (45): dM/dt = -J dtheta/dt.
-        dtheta = wp.dot((c * u - w) / (s * lp), velocities[j] - vi) + wp.dot((c * w - u) / (s * lq), velocities[k] - vi)
+        dtheta = wp.dot((c * u - w) * (rp / s), velocities[j] - vi) + wp.dot((c * w - u) * (rq / s), velocities[k] - vi)
         r = -elbow_stiffness[e] * dtheta
     rates[e] = r
 

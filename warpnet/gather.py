@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .elbow import _elbow_scatter
+from .elbow import _elbow_arms, _elbow_scatter
 
 
 class Adjacency:
@@ -95,13 +95,8 @@ def _gather_substep(
         e = code // 3
         role = code - 3 * e
         n = elbow_node[e]
-        xi = positions[n[0]]
-        dj = positions[n[1]] - xi
-        dk = positions[n[2]] - xi
-        rp = 1.0 / wp.length(dj)
-        rq = 1.0 / wp.length(dk)
-        stiff = elbow_stiffness[e]
-        m, fj, fk = _elbow_scatter(dj * rp, dk * rq, rp, rq, stiff, moment_offset[e], elbow_rest_bend[e], 1)
+        u, w, rp, rq = _elbow_arms(positions[n[0]], positions[n[1]], positions[n[2]])
+        m, fj, fk = _elbow_scatter(u, w, rp, rq, elbow_stiffness[e], moment_offset[e], elbow_rest_bend[e], 1)
         if role == 0:
             f -= fj + fk  # eqs. (20)-(22)
             moments[e] = m
@@ -109,10 +104,10 @@ def _gather_substep(
             f += fj  # eq. (17)
         else:
             f += fk
-    w = node_inv_mass[i]
+    inv_m = node_inv_mass[i]
     v = wp.vec3(0.0)
-    if w > 0.0:
-        v = (velocities[i] + dt * (f * w + gravity)) / (1.0 + damping * dt)
+    if inv_m > 0.0:
+        v = (velocities[i] + dt * (f * inv_m + gravity)) / (1.0 + damping * dt)
     positions_out[i] = positions[i] + dt * v
     velocities_out[i] = v
     if i == 0:
