@@ -135,7 +135,9 @@ def test_mesh_scene_with_box_pins(tmp_path):
     model, _, sim = sc.build("cpu")
     assert model.node_count == 5 and model.total_mass == pytest.approx(0.2 * 0.25)
     np.testing.assert_allclose(model.initial_positions[:, 2], 1.0)
-    assert sorted(np.flatnonzero(model.pinned)) == [2, 3]  # the y = 0.5 m edge after scaling
+    pinned = np.flatnonzero(model.pinned)  # node numbers follow the locality order, not the file's (warpnet.ordering)
+    assert len(pinned) == 2
+    np.testing.assert_allclose(model.initial_positions[pinned, 1], 0.5)  # the y = 0.5 m edge after scaling
 
 
 # -- bad scene files -----------------------------------------------------------------------------------------------

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import ordering
 from .model import Model
 from .topology import as_float_array, as_index_array, edge_lengths, elbow_angles, elbow_apices, enumerate_elbows
 
@@ -361,7 +362,7 @@ def grid(
     )  # fmt: skip
 
 
-def from_mesh(source, *, prim_path: str | None = None, weld: bool = True) -> ClothNetwork:
+def from_mesh(source, *, prim_path: str | None = None, weld: bool = True, reorder: bool = True) -> ClothNetwork:
     """A cloth from a triangle/polygon mesh: a file path, a (vertices [m], faces) pair, or an object with
     ``vertices`` and ``faces`` (a ``trimesh.Trimesh``).
 
@@ -370,6 +371,13 @@ def from_mesh(source, *, prim_path: str | None = None, weld: bool = True) -> Clo
     space and meters (the stage's metersPerUnit). Polygons are triangulated as fans. With ``weld`` coincident
     vertices (within 1e-9 of the mesh size) are merged, so seams of UV-split files do not cut the cloth. Vertices
     used by no face are dropped, as are faces that repeat a vertex.
+
+    With ``reorder`` (the default) the nodes are then renumbered along a Morton curve
+    (:func:`warpnet.ordering.morton_order`) and the edges sorted by (B, E), so that the edge and elbow kernels
+    touch memory nearly in order whatever the file's vertex order (a random order costs ~1.8x per substep at
+    256^2 nodes on the CPU; docs/benchmarks.md, "Node ordering"). ``reorder=False`` keeps the source's order.
+    Either way ``net.meta["vertex_index"]`` maps each source vertex to its node (-1 if dropped), e.g. to pin
+    vertices chosen by their index in the file: ``pinned=net.meta["vertex_index"][file_indices]``.
     """
     if isinstance(source, (str, os.PathLike)):
         path = os.fspath(source)
@@ -395,7 +403,7 @@ def from_mesh(source, *, prim_path: str | None = None, weld: bool = True) -> Clo
             raise ValueError(f"faces[{bad[0]}] = {faces[bad[0]].tolist()}: vertex index out of range")
         tris = _fan(faces.ravel(), np.full(len(faces), faces.shape[1]))
         label = "arrays"
-    return _from_triangles(verts, tris, weld, label)
+    return _from_triangles(verts, tris, weld, label, reorder)
 
 
 def _fan(indices: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -449,7 +457,8 @@ def _read_usd(path: str, prim_path: str | None):
     return pts, tris
 
 
-def _from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str) -> ClothNetwork:
+def _from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str, reorder: bool) -> ClothNetwork:
+    vertex_index = np.arange(len(verts), dtype=np.int64)  # source vertex -> node, composed through each renumbering
     if len(verts) and weld:
         scale = max(float(np.ptp(verts, axis=0).max()), 1e-300)
         key = np.round(verts / (1e-9 * scale))
@@ -457,7 +466,8 @@ def _from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str)
         order = np.argsort(first)  # keep the vertices in the order of their first occurrence
         rank = np.empty_like(order)
         rank[order] = np.arange(len(order))
-        verts, tris = verts[first[order]], rank[inverse.reshape(-1)][tris]
+        vertex_index = rank[inverse.reshape(-1)]
+        verts, tris = verts[first[order]], vertex_index[tris]
     tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
     if len(tris) == 0:
         raise ValueError(f"{label}: the mesh has no (non-degenerate) triangle")
@@ -465,6 +475,13 @@ def _from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str)
     remap = np.full(len(verts), -1)
     remap[used] = np.arange(len(used))
     verts, tris = verts[used], remap[tris]
+    vertex_index = remap[vertex_index]
+    if reorder:
+        # Renumber here, before anything indexed by node or edge (node_area, edges, edge_weight) is computed, so
+        # that all of it comes out in the new order by construction; np.unique below then yields the edges sorted
+        # by (B, E) in the new numbering, as ordering.reorder would. The triangles keep their row order and winding.
+        verts, _, tris, new_index = ordering.reorder(verts, np.zeros((0, 2), dtype=np.int64), tris)
+        vertex_index = np.where(vertex_index >= 0, new_index[np.maximum(vertex_index, 0)], -1)
     area2 = np.cross(verts[tris[:, 1]] - verts[tris[:, 0]], verts[tris[:, 2]] - verts[tris[:, 0]])
     area_t = 0.5 * np.linalg.norm(area2, axis=1)
     node_area = np.zeros(len(verts))
@@ -472,14 +489,16 @@ def _from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str)
         np.add.at(node_area, tris[:, k], area_t / 3.0)
     flat = np.flatnonzero(node_area <= 0.0)
     if len(flat):
-        raise ValueError(f"{label}: vertex {flat[0]} touches only zero-area triangles (a free node needs a mass)")
+        src = int(np.flatnonzero(vertex_index == flat[0])[0])  # name the source's vertex, not the renumbered node
+        raise ValueError(f"{label}: vertex {src} touches only zero-area triangles (a free node needs a mass)")
     pairs = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
     edges, inv = np.unique(pairs, axis=0, return_inverse=True)
     a_e = np.zeros(len(edges))
     np.add.at(a_e, inv.reshape(-1), np.tile(area_t, 3))
     weight = a_e / edge_lengths(verts, edges) ** 2
     return ClothNetwork(positions=verts, edges=edges.astype(np.int64), faces=tris, node_area=node_area,
-                        edge_weight=weight, meta=dict(builder="mesh", source=label))  # fmt: skip
+                        edge_weight=weight, meta=dict(builder="mesh", source=label, reordered=bool(reorder),
+                                                      vertex_index=vertex_index))  # fmt: skip
 
 
 def critical_time_step(model: Model) -> float:

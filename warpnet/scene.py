@@ -180,9 +180,15 @@ class Scene:
             raise SceneError(f"{self.source}: [pins]: edge/corners need a grid network; use nodes or box")
         out = [cloth.boundary(s) for s in p["edge"]] + [np.array([cloth.corner(c)]) for c in p["corners"]]
         nodes = np.asarray(p["nodes"], dtype=np.int64)
-        if len(nodes) and (nodes.min() < 0 or nodes.max() >= cloth.node_count):
-            raise SceneError(f"{self.source}: [pins].nodes = {p['nodes']!r}: indices must lie in [0, "
-                             f"{cloth.node_count})")  # fmt: skip
+        # a mesh's nodes are renumbered for locality: [pins].nodes are the file's vertex indices
+        vertex_index = cloth.meta.get("vertex_index") if cloth.grid_shape is None else None
+        count = cloth.node_count if vertex_index is None else len(vertex_index)
+        if len(nodes) and (nodes.min() < 0 or nodes.max() >= count):
+            raise SceneError(f"{self.source}: [pins].nodes = {p['nodes']!r}: indices must lie in [0, {count})")
+        if vertex_index is not None and len(nodes):
+            nodes = vertex_index[nodes]
+            if (nodes < 0).any():
+                raise SceneError(f"{self.source}: [pins].nodes = {p['nodes']!r}: a vertex was dropped (unused)")
         out += [nodes] + [cloth.nodes_in_box(lo, hi) for lo, hi in p["box"]]
         return np.unique(np.concatenate(out)) if out else np.zeros(0, dtype=np.int64)
 
