@@ -15,6 +15,7 @@ import numpy as np
 import warp as wp
 
 from .elbow import _elbow_arms, _elbow_scatter
+from .integrate import advance_node
 
 
 class Adjacency:
@@ -104,11 +105,8 @@ def _gather_substep(
             f += fj  # eq. (17)
         else:
             f += fk
-    inv_m = node_inv_mass[i]
-    v = wp.vec3(0.0)
-    if inv_m > 0.0:
-        v = (velocities[i] + dt * (f * inv_m + gravity)) / (1.0 + damping * dt)
-    positions_out[i] = positions[i] + dt * v
+    x, v = advance_node(positions[i], velocities[i], f, node_inv_mass[i], gravity, damping, dt)
+    positions_out[i] = x
     velocities_out[i] = v
     if i == 0:
         time_out[0] = time[0] + dt64

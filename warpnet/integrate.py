@@ -5,6 +5,17 @@ from __future__ import annotations
 import warp as wp
 
 
+@wp.func
+def advance_node(x: wp.vec3, v: wp.vec3, f: wp.vec3, inv_mass: float, gravity: wp.vec3, damping: float, dt: float):
+    """One symplectic-Euler step of a node: (X_{n+1}, V_{n+1})."""
+    v_new = wp.vec3(0.0)
+    if inv_mass > 0.0:
+        # V_{n+1} = V_n + dt (F/m + g - alpha V_{n+1}): the damping term implicit, so it is stable for any alpha.
+        v_new = (v + dt * (f * inv_mass + gravity)) / (1.0 + damping * dt)
+    # Pinned and driven nodes (1/m = 0) stay put here; drivers then write their prescribed X, V (eq. 28).
+    return x + dt * v_new, v_new  # X_{n+1} = X_n + dt V_{n+1}
+
+
 @wp.kernel
 def _integrate_nodes(
     # Model:
@@ -24,13 +35,8 @@ def _integrate_nodes(
     time_out: wp.array(dtype=wp.float64),
 ):
     i = wp.tid()
-    w = node_inv_mass[i]
-    v = wp.vec3(0.0)
-    if w > 0.0:
-        # V_{n+1} = V_n + dt (F/m + g - alpha V_{n+1}): the damping term implicit, so it is stable for any alpha.
-        v = (velocities[i] + dt * (forces[i] * w + gravity)) / (1.0 + damping * dt)
-    # Pinned and driven nodes (w = 0) stay put here; drivers then write their prescribed X, V (eq. 28).
-    positions_out[i] = positions[i] + dt * v  # X_{n+1} = X_n + dt V_{n+1}
+    x, v = advance_node(positions[i], velocities[i], forces[i], node_inv_mass[i], gravity, damping, dt)
+    positions_out[i] = x
     velocities_out[i] = v
     if i == 0:
         time_out[0] = time[0] + dt64  # float64 dt: the clock must not drift either
