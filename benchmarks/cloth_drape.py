@@ -108,16 +108,20 @@ def fold_count(img: np.ndarray, lo: np.ndarray, pixel: float = 1e-3, prominence:
     return int(np.count_nonzero((peaks >= bins) & (peaks < 2 * bins)))
 
 
-def drape_scene(kind: str, n: int, contact: str, duration: float, warp_angle: float = 0.0):
+def drape_scene(
+    kind: str, n: int, contact: str, duration: float, warp_angle: float = 0.0, smoothing: float | str | None = None
+):
     """The drape scene with the network of ``kind`` at resolution n (module docstring), warp at ``warp_angle``
-    degrees from x."""
+    degrees from x, the membrane's ``smoothing`` (None: the material's default)."""
     import warpnet
 
-    over = {"network": dict(nx=n, ny=n), "run": dict(duration=duration)}
+    over = {"network": dict(nx=n, ny=n), "run": dict(duration=duration), "material": {}}
     if warp_angle:
         a = math.radians(warp_angle)
-        over["material"] = dict(warp_direction=[math.cos(a), math.sin(a), 0.0])
-    base = warpnet.load_scene("drape", {"material": over.get("material", {})})
+        over["material"]["warp_direction"] = [math.cos(a), math.sin(a), 0.0]
+    if smoothing is not None:
+        over["material"]["membrane_smoothing"] = smoothing if smoothing == "auto" else float(smoothing)
+    base = warpnet.load_scene("drape", {"material": over["material"]})
     over["integrator"] = dict(substeps=max(1, math.ceil(base.integrator["substeps"] * (n - 1) / 63.0)))
     net = None
     if kind != "grid":
@@ -149,6 +153,7 @@ def run_case(
     settle_damping: float = 2.0,
     sink=None,
     warp_angle: float = 0.0,
+    smoothing: float | str | None = None,
 ) -> dict:
     """Drape one case for the scene's ``duration``, then ``settle`` s more with the air damping raised to
     ``settle_damping`` [1/s] (the statics do not depend on a viscous damping); DC, folds and kinetic energy every
@@ -156,7 +161,7 @@ def run_case(
     import warpnet
     from warpnet.core.sim import Simulator
 
-    sc = drape_scene(kind, n, contact, duration, warp_angle)
+    sc = drape_scene(kind, n, contact, duration, warp_angle, smoothing)
     model, solver, sim = sc.build(device)
     tris = warpnet.cloth.mesh.triangles(model.faces, model.node_count)
     mass = model.node_mass_np.astype(np.float64)
@@ -164,6 +169,8 @@ def run_case(
     out = dict(case=kind, n=n, contact=contact, nodes=model.node_count, triangles=len(tris), substeps=sim.substeps)
     out.update(mean_edge=h_mean, damping=model.damping, settle=settle, settle_damping=settle_damping)
     out["warp_angle"] = warp_angle
+    membrane = [t for t in model.terms if type(t).__name__ == "Membrane"]
+    out["smoothing"] = membrane[0].smoothing if membrane else None
     term = [t for t in solver.force_terms if type(t).__name__ == "SelfContact"]
     out["contact_thickness"] = float(term[0].thickness) if term else None
     hist = out["history"] = []
@@ -193,8 +200,8 @@ def run_case(
     x = sim.state.positions.numpy().astype(np.float64)
     for term in model.terms:  # where the settled sheet keeps its energy [J]
         if type(term).__name__ == "Membrane":
-            e = 0.5 * np.sum(term.area[:, None] * term.strain(x) * term.stress(x), axis=0)
-            out.update(energy_yarns=float(e[0] + e[1]), energy_shear=float(e[2]))
+            yarns, shear = term.energy_parts_np(x)
+            out.update(energy_yarns=yarns, energy_shear=shear)
         else:
             out["energy_" + type(term).__name__] = float(term.energy_np(x))
     if sink is not None:
@@ -299,6 +306,9 @@ def main(argv=None) -> int:
     ap.add_argument("--settle", type=float, default=3.0, help="[s] of settling after the scene's run")
     ap.add_argument("--settle-damping", type=float, default=2.0, help="[1/s] air damping while settling")
     ap.add_argument("--warp-angle", type=float, default=0.0, help="[deg] the warp direction from x (all cases)")
+    ap.add_argument(
+        "--smoothing", default=None, help='the membrane smoothing, "auto" or a weight in [0, 1] (default: the material)'
+    )
     ap.add_argument("--device", default=None)
     ap.add_argument("--jobs", type=int, default=1, help="cases run as this many processes at once")
     ap.add_argument("--json", required=True, help="results file (one JSON object per case, a list)")
@@ -315,7 +325,17 @@ def main(argv=None) -> int:
                 continue
             sink = lambda r: _write(args.json, results + [r])  # noqa: E731
             r = run_case(
-                k, n, c, args.duration, args.every, args.device, args.settle, args.settle_damping, sink, args.warp_angle
+                k,
+                n,
+                c,
+                args.duration,
+                args.every,
+                args.device,
+                args.settle,
+                args.settle_damping,
+                sink,
+                args.warp_angle,
+                args.smoothing,
             )
             results.append(r)
             print(json.dumps(results[-1]), flush=True)
@@ -343,6 +363,7 @@ def main(argv=None) -> int:
             cmd += ["--duration", str(args.duration), "--every", str(args.every), "--settle", str(args.settle)]
             cmd += ["--settle-damping", str(args.settle_damping), "--warp-angle", str(args.warp_angle)]
             cmd += ["--device", args.device] if args.device else []
+            cmd += ["--smoothing", str(args.smoothing)] if args.smoothing is not None else []
             running.append((subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log), part))
         time.sleep(0.5)
         cut = args.hard_deadline and time.perf_counter() - t_start > args.hard_deadline

@@ -238,7 +238,7 @@ CAP_TEXT = (
 )
 
 
-def table_cap(ns=(11, 21, 41)) -> list[str]:
+def table_cap(ns=(11, 21, 41), smoothing: float = 0.0) -> list[str]:
     """A 0.2 m square of the drape's material laid on a sphere of radius 1 m (heights z = r^2 / (2 R) imposed), its
     in-plane positions free: the least membrane energy (float64 L-BFGS) over the fishnet energy G a^6 / (288 R^4)
     (warp and weft inextensible, all the Gaussian curvature taken by the shear gamma = x y / R^2)."""
@@ -261,7 +261,7 @@ def table_cap(ns=(11, 21, 41)) -> list[str]:
                 )
                 x0, tri = ref.delaunay(np.unique(np.round(pts, 12), axis=0))
             x0[:, :2] -= a / 2
-            mem = warpnet.Membrane(x0, tri, (ks, 0.0, ks, g), (1.0, 0.0, 0.0))
+            mem = warpnet.Membrane(x0, tri, (ks, 0.0, ks, g), (1.0, 0.0, 0.0), smoothing=smoothing)
             z = (x0[:, 0] ** 2 + x0[:, 1] ** 2) / (2 * radius)
 
             def energy(p, mem=mem, z=z):

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 from ..core.checks import positive
+from ..core.membrane_nodal import check_smoothing
 
 BENDING = ("plate", "straight", "all", "none")
 """Bending models of a cloth: "plate" (membrane triangles + the plate term, mesh-independent; the default) or the
@@ -40,6 +41,10 @@ class ClothMaterial:
             D66 = (1 - nu) sqrt(D11 D22) / 2, the isotropic plate's.
         stretch_damping, bending_damping: stiffness-proportional damping times [s] (stress beta C dE/dt, moment
             beta C dS/dt): a mode of angular frequency omega gets a damping ratio beta omega / 2.
+        membrane_smoothing: the weight a in [0, 1] of node-smoothed strains in the warp and weft energy of the
+            membrane (warpnet.core.membrane_nodal; the shear stays per triangle), or "auto" (the default):
+            a = 1 - G / (2 sqrt(C11 C22)), which keeps a mesh whose edges do not follow the yarns from locking on
+            curved shapes; 0 is the plain constant-strain triangle.
         thickness: contact thickness [m] (0 = the scene's collision settings decide).
         warp_direction: explicit warp direction (3,) [-], projected on every triangle; None = from the mesh UVs
             (the u axis) when the network has them, else the grid's first axis, else x.
@@ -58,6 +63,7 @@ class ClothMaterial:
     bending_weft: float | None = None
     stretch_damping: float = 0.0
     bending_damping: float = 0.0
+    membrane_smoothing: float | str = "auto"
     thickness: float = 0.0
     warp_direction: tuple | None = None
 
@@ -87,6 +93,7 @@ class ClothMaterial:
                 f"poisson = {self.poisson!r}: nu_12 nu_21 = {self.poisson**2 * self.weft / self.warp:.3g}"
                 " must be < 1 for a stable sheet"
             )
+        object.__setattr__(self, "membrane_smoothing", check_smoothing("membrane_smoothing", self.membrane_smoothing))
         if self.bending not in BENDING:
             raise ValueError(f"bending = {self.bending!r}: expected one of {BENDING}")
         if self.warp_direction is not None:

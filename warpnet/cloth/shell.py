@@ -3,8 +3,9 @@
 * **Masses** m_i = rho_A A_i, A_i the node's lumped area (as the legacy mapping).
 * **Stretch and shear**: every triangle (quads split along (a, c)) is a constant-strain membrane element
   (:class:`~warpnet.core.membrane.Membrane`) with the plane-stress law of ``material.membrane_stiffness()`` in its
-  material frame. A uniform strain is exact on any triangulation, so the stretch, the shear and the Poisson
-  coupling do not depend on the mesh.
+  material frame, its warp and weft energy on node-smoothed strains (``material.membrane_smoothing``,
+  :mod:`~warpnet.core.membrane_nodal`). A uniform strain is exact on any triangulation, so the stretch, the
+  shear and the Poisson coupling do not depend on the mesh.
 * **Bending**: :class:`~warpnet.core.plate.PlateBending` with ``material.bending_rigidity()``: a curvature per
   triangle from a stencil exact for quadratic surfaces and a discrete patch test, so the bending stiffness
   converges to D on any triangulation (measured in docs/cloth_validation.md).
@@ -55,7 +56,16 @@ def shell_terms(net, material, fixed=None) -> list:
     """[Membrane, PlateBending] of ``net`` in ``material``; ``fixed`` (n,) marks held nodes (the plate's clamp rule)."""
     tri = split_triangles(net.faces, net.node_count).astype(np.int64)
     dirs = warp_directions(net, material)
-    terms = [Membrane(net.positions, tri, material.membrane_stiffness(), dirs, damping=material.stretch_damping)]
+    terms = [
+        Membrane(
+            net.positions,
+            tri,
+            material.membrane_stiffness(),
+            dirs,
+            damping=material.stretch_damping,
+            smoothing=material.membrane_smoothing,
+        )
+    ]
     rig = material.bending_rigidity()
     if rig[0] > 0.0 or rig[2] > 0.0:
         terms.append(PlateBending(net.positions, tri, rig, dirs, fixed, damping=material.bending_damping))

@@ -18,13 +18,22 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .membrane_nodal import (
+    NodalArrays,
+    NodeAverage,
+    auto_blend,
+    bind_nodal,
+    check_smoothing,
+    columns,
+    launch_node_sums,
+    smoothed_stress,
+)
 from .sheet_term import (
     SheetArgs,
     SheetTerm,
     damping_time,
     material_frame,
     orthotropic_law,
-    triangle_edges,
     voigt,
     voigt_np,
 )
@@ -60,34 +69,53 @@ class MembraneArrays:
 
 
 @wp.func
-def _gradient(values: wp.array(dtype=wp.vec3), tn: wp.vec3i, di: wp.mat22):
-    """The columns d/dxi_1, d/dxi_2 of the gradient of a linear field (x: F, v: dF/dt) over a triangle."""
-    u0, u1, u2 = triangle_edges(values, tn)
-    return u1 * di[0, 0] + u2 * di[1, 0], u1 * di[0, 1] + u2 * di[1, 1]
+def _strain_stress(term: MembraneArrays, s: SheetArgs, t: int):
+    """F's columns, C E and (with damping) C dE/dt of triangle t."""
+    tn = term.tri[t]
+    di = term.dm_inv[t]
+    f1, f2 = columns(s.positions, tn, di)  # dx/dxi_1, dx/dxi_2
+    c = term.stiffness[t]  # (C11, C12, C22, G)
+    sigma = voigt(c, wp.vec3(0.5 * (wp.dot(f1, f1) - 1.0), 0.5 * (wp.dot(f2, f2) - 1.0), wp.dot(f1, f2)))
+    rate = wp.vec3(0.0)
+    if term.damping > 0.0 and s.write_forces != 0:  # the velocities are read only when there is damping
+        g1, g2 = columns(s.velocities, tn, di)  # dF/dt
+        rate = voigt(c, wp.vec3(wp.dot(f1, g1), wp.dot(f2, g2), wp.dot(f1, g2) + wp.dot(f2, g1)))
+    return f1, f2, sigma, rate
+
+
+@wp.func
+def _add_forces(term: MembraneArrays, s: SheetArgs, t: int, f1: wp.vec3, f2: wp.vec3, sigma: wp.vec3):
+    """The forces -A P Dm^-T, P = F S, of triangle t with the stress ``sigma`` (Voigt, material frame)."""
+    tn = term.tri[t]
+    di = term.dm_inv[t]
+    p1 = sigma[0] * f1 + sigma[2] * f2  # P = F S
+    p2 = sigma[2] * f1 + sigma[1] * f2
+    a = term.area[t]
+    h1 = -a * (p1 * di[0, 0] + p2 * di[0, 1])  # forces on nodes 1 and 2
+    h2 = -a * (p1 * di[1, 0] + p2 * di[1, 1])
+    wp.atomic_add(s.forces, tn[1], h1)
+    wp.atomic_add(s.forces, tn[2], h2)
+    wp.atomic_sub(s.forces, tn[0], h1 + h2)
 
 
 @wp.kernel
 def _membrane_forces(term: MembraneArrays, s: SheetArgs):
     t = wp.tid()
-    tn = term.tri[t]
-    di = term.dm_inv[t]
-    f1, f2 = _gradient(s.positions, tn, di)  # F's columns: dx/dxi_1, dx/dxi_2
-    c = term.stiffness[t]  # (C11, C12, C22, G)
-    sigma = voigt(c, wp.vec3(0.5 * (wp.dot(f1, f1) - 1.0), 0.5 * (wp.dot(f2, f2) - 1.0), wp.dot(f1, f2)))  # C E
+    f1, f2, sigma, rate = _strain_stress(term, s, t)
     s.out[t] = sigma
-    if s.write_forces == 0:
-        return
-    if term.damping > 0.0:  # the velocities are read only when there is damping
-        g1, g2 = _gradient(s.velocities, tn, di)  # dF/dt
-        sigma += term.damping * voigt(c, wp.vec3(wp.dot(f1, g1), wp.dot(f2, g2), wp.dot(f1, g2) + wp.dot(f2, g1)))
-    p1 = sigma[0] * f1 + sigma[2] * f2  # P = F S
-    p2 = sigma[2] * f1 + sigma[1] * f2
-    a = term.area[t]
-    h1 = -a * (p1 * di[0, 0] + p2 * di[0, 1])  # -A P Dm^-T: forces on nodes 1 and 2
-    h2 = -a * (p1 * di[1, 0] + p2 * di[1, 1])
-    wp.atomic_add(s.forces, tn[1], h1)
-    wp.atomic_add(s.forces, tn[2], h2)
-    wp.atomic_sub(s.forces, tn[0], h1 + h2)
+    if s.write_forces != 0:
+        _add_forces(term, s, t, f1, f2, sigma + term.damping * rate)
+
+
+@wp.kernel
+def _membrane_forces_smoothed(term: MembraneArrays, nodal: NodalArrays, s: SheetArgs):
+    """The same with the yarn stress from the node strains (warpnet.core.membrane_nodal), the node sums made."""
+    t = wp.tid()
+    f1, f2, own, own_rate = _strain_stress(term, s, t)
+    sigma, rate = smoothed_stress(nodal, term.tri[t], own, own_rate)
+    s.out[t] = sigma
+    if s.write_forces != 0:
+        _add_forces(term, s, t, f1, f2, sigma + term.damping * rate)
 
 
 class Membrane(SheetTerm):
@@ -99,16 +127,25 @@ class Membrane(SheetTerm):
         stiffness: (f, 4) or (4,) plane-stress (C11, C12, C22, G) [N/m] in each triangle's material frame.
         directions: (f, 3) or (3,) warp directions (E1).
         damping: stiffness-proportional damping time beta [s], >= 0.
+        smoothing: the weight a in [0, 1] of the node-smoothed yarn strain in the yarn energy (0: every triangle
+            its own strain; 1: node strains only; warpnet.core.membrane_nodal), or "auto":
+            1 - G / (2 sqrt(C11 C22)) (:func:`~warpnet.core.membrane_nodal.auto_blend`). The shear stays per
+            triangle.
     """
 
     name = "membrane"
     kernel = _membrane_forces
 
-    def __init__(self, positions, triangles, stiffness, directions, *, damping: float = 0.0):
+    def __init__(
+        self, positions, triangles, stiffness, directions, *, damping: float = 0.0, smoothing: float | str = 0.0
+    ):
         tri = np.asarray(triangles, dtype=np.int64)
         f = len(tri)
         c = orthotropic_law("membrane stiffness", stiffness, f, ("C11", "C12", "C22", "G"))
         damping = damping_time("stretch damping", damping)
+        smoothing = check_smoothing("membrane smoothing", smoothing)
+        if smoothing == "auto":
+            smoothing = auto_blend(c)
         self.triangles = tri
         """(f, 3) int64."""
         self.area, self.dm_inv, self.e1, self.e2 = membrane_frames(positions, tri, directions)
@@ -117,6 +154,10 @@ class Membrane(SheetTerm):
         """(C11, C12, C22, G) [N/m] per triangle."""
         self.damping = float(damping)
         """Stiffness-proportional damping time beta [s]."""
+        self.smoothing = float(smoothing)
+        """The weight a of the node strains in the yarn energy [-]."""
+        self.nodes = NodeAverage(tri, self.area, c, len(positions)) if self.smoothing > 0 else None
+        """The node averaging (:class:`~warpnet.core.membrane_nodal.NodeAverage`) when ``smoothing`` > 0."""
         self.count = f
 
     # -- float64 reference (host) --------------------------------------------------------------------------------
@@ -135,16 +176,33 @@ class Membrane(SheetTerm):
         return np.stack([0.5 * (dot(f1, f1) - 1.0), 0.5 * (dot(f2, f2) - 1.0), dot(f1, f2)], axis=-1)
 
     def stress(self, x: np.ndarray) -> np.ndarray:
-        """sigma [N/m] per triangle at positions ``x``: (..., f, 3)."""
-        return voigt_np(self.stiffness, self.strain(x))
+        """sigma [N/m] per triangle at positions ``x`` (..., n, 3): (..., f, 3), the yarn part a Sbar_T +
+        (1 - a) C_T E_T with smoothing (warpnet.core.membrane_nodal)."""
+        e = self.strain(x)
+        own = voigt_np(self.stiffness, e)
+        if self.nodes is None:
+            return own
+        a = self.smoothing
+        batch = e.reshape(-1, *e.shape[-2:])
+        sbar = self.nodes.triangle_stress(batch[..., :2]).reshape(*e.shape[:-1], 2)
+        return np.concatenate([a * sbar + (1.0 - a) * own[..., :2], own[..., 2:]], axis=-1)
 
     def state_np(self, x: np.ndarray) -> np.ndarray:
         """sigma [N/m] at positions ``x`` (n, 3): (f, 3)."""
         return self.stress(x)
 
-    def energy_np(self, x: np.ndarray) -> float:
+    def energy_parts_np(self, x: np.ndarray) -> tuple[float, float]:
+        """(yarn, shear) energies [J] at positions ``x`` (n, 3): the warp and weft (with C12) part and the G part."""
         e = self.strain(x)
-        return float(0.5 * np.sum(self.area[:, None] * e * self.stress(x)))
+        own = 0.5 * np.sum(self.area[:, None] * e * voigt_np(self.stiffness, e), axis=0)
+        yarn = float(own[0] + own[1])
+        if self.nodes is not None:
+            a = self.smoothing
+            yarn = a * float(self.nodes.energy(e[None, :, :2])[0]) + (1.0 - a) * yarn
+        return yarn, float(own[2])
+
+    def energy_np(self, x: np.ndarray) -> float:
+        return sum(self.energy_parts_np(x))
 
     def forces_np(self, x: np.ndarray) -> np.ndarray:
         """-dE/dx [N] at positions ``x`` (b, n, 3) or (n, 3), float64 (no damping)."""
@@ -168,10 +226,13 @@ class Membrane(SheetTerm):
         return out.reshape(x.shape)
 
     def element_nodes(self) -> list[np.ndarray]:
-        return list(self.triangles)
+        """Node sets of the term's elements: the triangles, and with smoothing each node's patch of triangles."""
+        return list(self.triangles) + ([] if self.nodes is None else self.nodes.patches())
 
     def stiffness_rows(self, x: np.ndarray) -> np.ndarray:
-        """Gershgorin row sums sum_j |K_ij| [N/m] of the rest (linear) stiffness, per node and component (n, 3)."""
+        """Gershgorin row sums sum_j |K_ij| [N/m] of the rest (linear) stiffness, per node and component (n, 3);
+        with smoothing a, a times the node part's bound (warpnet.core.membrane_nodal) plus the triangles' with
+        their yarn law scaled by 1 - a (the row sums of a sum are at most the sums of its parts' row sums)."""
         di = self.dm_inv
         # dF_j / dx_a = G[a, j] (scalar), a = 0, 1, 2
         g = np.stack([-(di[:, 0, :] + di[:, 1, :]), di[:, 0, :], di[:, 1, :]], axis=1)  # (f, 3 nodes, 2)
@@ -181,7 +242,8 @@ class Membrane(SheetTerm):
             b[:, 0, 3 * a : 3 * a + 3] = g[:, a, 0, None] * e1
             b[:, 1, 3 * a : 3 * a + 3] = g[:, a, 1, None] * e2
             b[:, 2, 3 * a : 3 * a + 3] = g[:, a, 0, None] * e2 + g[:, a, 1, None] * e1
-        c = self.stiffness
+        c = self.stiffness.copy()
+        c[:, :3] *= 1.0 - self.smoothing
         cm = np.zeros((self.count, 3, 3))
         cm[:, 0, 0], cm[:, 0, 1], cm[:, 1, 0], cm[:, 1, 1], cm[:, 2, 2] = c[:, 0], c[:, 1], c[:, 1], c[:, 2], c[:, 3]
         k = self.area[:, None, None] * np.einsum("fci,fcd,fdj->fij", b, cm, b)
@@ -189,6 +251,8 @@ class Membrane(SheetTerm):
         rows = np.zeros((len(x), 3))
         for a in range(3):
             np.add.at(rows, self.triangles[:, a], r[:, a])
+        if self.nodes is not None:
+            rows += self.smoothing * self.nodes.stiffness_rows(b[:, :2])
         return rows
 
     # -- device ----------------------------------------------------------------------------------------------------
@@ -201,3 +265,14 @@ class Membrane(SheetTerm):
         self.arrays.area = wp.array(self.area, dtype=float, device=dev)
         self.arrays.stiffness = wp.array(self.stiffness, dtype=wp.vec4, device=dev)
         self.arrays.damping = self.damping
+        if self.nodes is not None:
+            self.nodal = bind_nodal(self.nodes, self.smoothing, dev)
+            """The node sums and node law on the device (:class:`~warpnet.core.membrane_nodal.NodalArrays`)."""
+
+    def launch(self, model, state, forces: wp.array, out: wp.array, write_forces: bool = True) -> None:
+        if self.nodes is None or self.count == 0:
+            return super().launch(model, state, forces, out, write_forces)
+        args = self.args(state, forces, out, write_forces)
+        launch_node_sums(self, model, args)
+        inputs = [self.arrays, self.nodal, args]
+        wp.launch(_membrane_forces_smoothed, dim=self.count, inputs=inputs, device=model.device)

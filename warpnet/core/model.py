@@ -247,8 +247,7 @@ class Model:
         g = vec3("gravity", gravity)
         self.gravity = wp.vec3(*g)
         """Gravity [m/s^2], vec3."""
-        self.damping = real("damping", damping, minimum=0.0)
-        """Linear velocity damping rate alpha [1/s]."""
+        self._damping = real("damping", damping, minimum=0.0)
         self.faces = None if faces is None else face_array("faces", faces, n)
         """Faces for rendering, (f, 3|4) NumPy int64, or None."""
 
@@ -307,6 +306,17 @@ class Model:
         return cls(*args, **kwargs)
 
     # -- conveniences -------------------------------------------------------------------------------------------
+    @property
+    def damping(self) -> float:
+        """Linear velocity damping rate alpha [1/s]; setting it updates ``node_params`` (kernels launched or
+        graphs captured after the change see it)."""
+        return self._damping
+
+    @damping.setter
+    def damping(self, value: float) -> None:
+        self._damping = real("damping", value, minimum=0.0)
+        self.node_params.damping = self._damping
+
     @property
     def uses_host_drivers(self) -> bool:
         """True if a driver is evaluated on the host (then the substep loop cannot be a captured graph)."""

@@ -106,7 +106,13 @@ class SheetTerm:
         state per element into ``out``."""
         if self.count == 0:
             return
+        args = self.args(state, forces, out, write_forces)
+        wp.launch(self.kernel, dim=self.count, inputs=[self.arrays, args], device=model.device)
+
+    @staticmethod
+    def args(state: State, forces: wp.array, out: wp.array, write_forces: bool = True) -> SheetArgs:
+        """The kernel arguments (:class:`SheetArgs`) at ``state``."""
         args = SheetArgs()
         args.positions, args.velocities, args.out, args.forces = state.positions, state.velocities, out, forces
         args.write_forces = int(write_forces)
-        wp.launch(self.kernel, dim=self.count, inputs=[self.arrays, args], device=model.device)
+        return args

@@ -10,8 +10,9 @@ A scene file (SI units throughout; every table but [network] and [material] is o
     [material]    areal_density [kg/m^2], stretch_stiffness [N/m], bending_stiffness [N m], or young_modulus
                   [Pa] + thickness [m] (+ density [kg/m^3] instead of areal_density); poisson; stretch_warp,
                   stretch_weft, shear_stiffness [N/m], bending_warp, bending_weft [N m], stretch_damping,
-                  bending_damping [s], warp_direction (see warpnet.ClothMaterial); bending ("plate", the default,
-                  or the edge/elbow mappings "straight" | "all" | "none"), straight_tol [rad]
+                  bending_damping [s], warp_direction, membrane_smoothing ("auto" or a weight in [0, 1]; see
+                  warpnet.ClothMaterial)); bending ("plate", the default, or the edge/elbow mappings "straight" |
+                  "all" | "none"), straight_tol [rad]
     [pins]        edge = "top" (or a list of sides), corners = ["top-left", ...], nodes = [...],
                   box = {min = [...], max = [...]} (or a list of them), primvar = "name" / subset = "name" (a
                   USD mesh's primvar > 0 or GeomSubset of faces or points): the nodes held fixed;
@@ -112,6 +113,7 @@ _SHEET = {  # the orthotropic sheet's own keys (membrane and plate), by kind
     **dict.fromkeys(("shear_stiffness", "bending_warp", "bending_weft"), ("0+", None)),
     **dict.fromkeys(("stretch_damping", "bending_damping"), ("0+", 0.0)),
     "warp_direction": ("v3", None),
+    "membrane_smoothing": ("any", None),
 }
 _SHEET_KEYS = tuple(_SHEET)
 _MATERIAL = {

@@ -1,0 +1,229 @@
+"""The node-smoothed yarn strain of the membrane (:class:`~warpnet.core.membrane.Membrane` with ``smoothing > 0``;
+docs/cloth_model.md, "Node-smoothed yarn strain").
+
+A constant-strain triangle whose edges do not follow warp and weft locks on a doubly curved shape: its two yarn
+strains (E11, E22) are two stiff constraints per triangle, about four per node against three degrees of freedom,
+so the sheet stretches its yarns rather than shear. Here the yarn part of the energy is taken on node strains
+
+    E_n = sum_{T ∋ n} (A_T / 3) E_T / A_n,        A_n = sum_{T ∋ n} A_T / 3,
+
+two constraints per node as on a grid whose edges follow the yarns, with the node law C_n = sum (A_T / 3) C_T / A_n
+(the area average of the triangles' (C11, C12, C22)); the shear G (2 E12) stays per triangle. The energy
+
+    W = a sum_n A_n/2 E_n . C_n E_n + (1 - a) sum_T A_T/2 E_T . C_T E_T  (yarn parts)  + sum_T A_T/2 G (2 E12_T)^2
+
+has the gradient of the constant-strain triangle with its yarn stress replaced by a Sbar_T + (1 - a) C_T E_T,
+Sbar_T = (1/3) sum_{n in T} C_n E_n (dE_n/dx = sum_T (A_T / 3) / A_n dE_T/dx and the sum over nodes regrouped by
+triangle). A uniform strain gives E_n = E_T: the patch test holds. On the device it is two launches after a
+memset of the node sums: every triangle adds (A_T / 3) (E11, E22, dE11/dt, dE22/dt) to its nodes, then every
+triangle gathers its three nodes' stresses (the damping stress beta C dE/dt the same way, the rate of the same
+energy's strain).
+
+The strains of neighbouring triangles are added as components of one frame: exact where the triangles' material
+frames agree (a flat rest sheet with one warp direction, or UVs without rotation); where they turn by an angle phi
+from one triangle to the next (a curved rest shape with the warp projected on each facet, a UV seam) the node
+strain mixes warp, weft and shear at O(phi).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .sheet_term import SheetArgs, triangle_edges, voigt
+
+
+def check_smoothing(name: str, value) -> float | str:
+    """A smoothing weight: "auto" or a real number in [0, 1], else a ValueError naming ``name``."""
+    if isinstance(value, str) and value == "auto":
+        return value
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f'{name} = {value!r}: expected "auto" or a number in [0, 1]')
+    if not (0.0 <= float(value) <= 1.0):
+        raise ValueError(f'{name} = {value!r}: must lie in [0, 1] (or "auto")')
+    return float(value)
+
+
+def auto_blend(law: np.ndarray) -> float:
+    """The default weight a = 1 - G / (2 sqrt(C11 C22)) in [0, 1] of the node strains for the laws ``law`` (f, 4)
+    (their means): the constant-strain yarn stiffness left, (1 - a) sqrt(C11 C22), is half the shear stiffness.
+
+    It holds the in-plane modes of a free patch that the node strains alone leave too soft (a = 1 on a grid: the
+    lowest mode of an isotropic sheet 30 % low) without bringing back the locking of a = 0 (the lowest ten modes of a
+    grid, an irregular mesh and a turned lattice spread by 2-4 times on a shear-soft cloth); measured over
+    G / sqrt(C11 C22) = 0.01-0.5 in docs/cloth_model.md ("Node-smoothed yarn strain")."""
+    c = np.mean(np.asarray(law, dtype=np.float64).reshape(-1, 4), axis=0)
+    k = float(np.sqrt(c[0] * c[2]))
+    return 0.0 if k <= 0.0 else float(np.clip(1.0 - 0.5 * c[3] / k, 0.0, 1.0))
+
+
+class NodeAverage:
+    """The averaging E_n = sum_{T ∋ n} (A_T/3) E_T / A_n of a mesh and the area-averaged node law (host, float64).
+
+    Args:
+        triangles: (f, 3) int64 node indices.
+        area: (f,) rest triangle areas [m^2].
+        law: (f, 4) (C11, C12, C22, G) [N/m] per triangle.
+        node_count: number of nodes n.
+    """
+
+    def __init__(self, triangles: np.ndarray, area: np.ndarray, law: np.ndarray, node_count: int):
+        self.triangles = triangles
+        self.node_count = node_count
+        self.corner_node = triangles.reshape(-1)
+        """The node of every triangle corner (3 f,), triangle-major."""
+        self.corner_weight = np.repeat(area / 3.0, 3)
+        """A_T / 3 of every corner [m^2] (3 f,)."""
+        self.node_area = np.bincount(self.corner_node, self.corner_weight, minlength=node_count)
+        """A_n [m^2] (n,): 0 at a node of no triangle."""
+        self.inv_node_area = np.divide(1.0, self.node_area, out=np.zeros(node_count), where=self.node_area > 0)
+        """1 / A_n [1/m^2] (n,), 0 at a node of no triangle."""
+        self.node_law = self.to_nodes(law[None, :, :3])[0]
+        """(C11, C12, C22) [N/m] per node (n, 3): the area average of its triangles' laws."""
+
+    def to_nodes(self, values: np.ndarray) -> np.ndarray:
+        """Node averages (b, n, k) of per-triangle ``values`` (b, f, k)."""
+        b, _, k = values.shape
+        n = self.node_count
+        idx = (np.arange(b)[:, None] * n + self.corner_node[None, :]).reshape(-1)
+        v = (np.repeat(values, 3, axis=1) * self.corner_weight[None, :, None]).reshape(-1, k)
+        out = np.stack([np.bincount(idx, weights=v[:, c], minlength=b * n) for c in range(k)], axis=1)
+        return out.reshape(b, n, k) * self.inv_node_area[None, :, None]
+
+    def node_stress(self, yarn: np.ndarray) -> np.ndarray:
+        """C_n E_n (b, n, 2) [N/m] of the node averages of the triangles' yarn strains ``yarn`` (b, f, 2)."""
+        e = self.to_nodes(yarn)
+        c = self.node_law
+        return np.stack([c[:, 0] * e[..., 0] + c[:, 1] * e[..., 1], c[:, 1] * e[..., 0] + c[:, 2] * e[..., 1]], -1)
+
+    def energy(self, yarn: np.ndarray) -> np.ndarray:
+        """sum_n A_n/2 E_n . C_n E_n [J] per batch (b,) of the triangles' yarn strains ``yarn`` (b, f, 2)."""
+        e = self.to_nodes(yarn)
+        return 0.5 * np.einsum("n,bnk,bnk->b", self.node_area, e, self.node_stress(yarn))
+
+    def triangle_stress(self, yarn: np.ndarray) -> np.ndarray:
+        """Sbar_T = (1/3) sum_{n in T} C_n E_n (b, f, 2) [N/m]."""
+        return self.node_stress(yarn)[:, self.triangles].mean(axis=2)
+
+    def patches(self) -> list[np.ndarray]:
+        """The nodes of each node's triangles (its energy's support), for sparsity patterns."""
+        t = np.repeat(np.arange(len(self.triangles)), 3)
+        order = np.argsort(self.corner_node, kind="stable")
+        split = np.searchsorted(self.corner_node[order], np.arange(self.node_count + 1))
+        return [np.unique(self.triangles[t[order[split[i] : split[i + 1]]]]) for i in range(self.node_count)]
+
+    def stiffness_rows(self, b: np.ndarray) -> np.ndarray:
+        """Gershgorin row sums (n, 3) [N/m] of K = sum_n A_n B_n^T C_n B_n, B_n = sum_T (A_T/3)/A_n B_T the node
+        strain's rest gradient; ``b`` (f, 2, 9) the triangles' yarn rows dE/dx (9 = 3 nodes x 3 components).
+
+        |K| <= |B|^T |A C| |B| entry by entry, so row i is at most sum_n A_n sum_ab |B_n,ai| |C_n,ab| |B_n,b.|_1:
+        B_n is summed before its absolute value (the cancellations of a node's own gradient kept)."""
+        n, f = self.node_count, len(self.triangles)
+        # B_n entries: (node n, triangle corner j of a triangle at n) -> w B_T[:, j], duplicates summed by (n, j)
+        w = self.corner_weight * self.inv_node_area[self.corner_node]  # (3 f,) (A_T/3)/A_n
+        tri_of = np.repeat(np.arange(f), 3)
+        pair_n = np.repeat(self.corner_node, 3)
+        pair_j = self.triangles[tri_of].reshape(-1)  # the corners j of the triangle of each (T, n)
+        vals = (w[:, None, None, None] * b[tri_of].reshape(3 * f, 2, 3, 3).transpose(0, 2, 1, 3)).reshape(-1, 2, 3)
+        key, inv = np.unique(pair_n * n + pair_j, return_inverse=True)
+        bn = np.zeros((len(key), 2, 3))
+        np.add.at(bn, inv.reshape(-1), vals)
+        kn, kj = key // n, key % n
+        absb = np.abs(bn)  # (pairs, 2 strains, 3 components)
+        l1 = np.stack([np.bincount(kn, absb[:, a].sum(axis=1), minlength=n) for a in range(2)], axis=1)  # |B_n,a.|_1
+        c = np.abs(self.node_law)
+        cm = np.stack([np.stack([c[:, 0], c[:, 1]], 1), np.stack([c[:, 1], c[:, 2]], 1)], 1)  # (n, 2, 2)
+        s = self.node_area[:, None] * np.einsum("nab,nb->na", cm, l1)  # (n, 2)
+        contrib = np.einsum("pac,pa->pc", absb, s[kn])  # (pairs, 3)
+        return np.stack([np.bincount(kj, contrib[:, c], minlength=n) for c in range(3)], axis=1)
+
+
+@wp.struct
+class NodalArrays:
+    """The node-smoothed yarn strain on the device."""
+
+    node_sum: wp.array(dtype=wp.vec4)  # sum (A_T/3) (E11, E22, dE11/dt, dE22/dt) [m^2], (1/s m^2)
+    inv_node_area: wp.array(dtype=float)  # 1 / A_n [1/m^2]
+    node_law: wp.array(dtype=wp.vec3)  # (C11, C12, C22) [N/m]
+    blend: float  # a, the weight of the node strains in the yarn energy
+
+
+@wp.func
+def columns(values: wp.array(dtype=wp.vec3), tn: wp.vec3i, di: wp.mat22):
+    """The columns d/dxi_1, d/dxi_2 of the gradient of a linear field (x: F, v: dF/dt) over a triangle."""
+    u0, u1, u2 = triangle_edges(values, tn)
+    return u1 * di[0, 0] + u2 * di[1, 0], u1 * di[0, 1] + u2 * di[1, 1]
+
+
+@wp.func
+def _node_stress(nodal: NodalArrays, n: int):
+    """(C_n E_n, C_n dE_n/dt) of node n, yarn components (11, 22) as the first two of two vec3 (shear 0)."""
+    e = nodal.node_sum[n] * nodal.inv_node_area[n]
+    c = nodal.node_law[n]
+    law = wp.vec4(c[0], c[1], c[2], 0.0)
+    return voigt(law, wp.vec3(e[0], e[1], 0.0)), voigt(law, wp.vec3(e[2], e[3], 0.0))
+
+
+@wp.kernel
+def _strain_to_nodes(
+    # Model:
+    tri: wp.array(dtype=wp.vec3i),
+    dm_inv: wp.array(dtype=wp.mat22),
+    area: wp.array(dtype=float),
+    damping: float,
+    # State in:
+    s: SheetArgs,
+    # State out:
+    nodal: NodalArrays,
+):
+    """Every triangle adds (A_T/3) (E11, E22, dE11/dt, dE22/dt) to its three node sums (module docstring)."""
+    t = wp.tid()
+    tn = tri[t]
+    di = dm_inv[t]
+    f1, f2 = columns(s.positions, tn, di)
+    rate = wp.vec2(0.0)
+    if damping > 0.0 and s.write_forces != 0:
+        g1, g2 = columns(s.velocities, tn, di)
+        rate = wp.vec2(wp.dot(f1, g1), wp.dot(f2, g2))
+    w = area[t] / 3.0
+    add = w * wp.vec4(0.5 * (wp.dot(f1, f1) - 1.0), 0.5 * (wp.dot(f2, f2) - 1.0), rate[0], rate[1])
+    for k in range(3):
+        wp.atomic_add(nodal.node_sum, tn[k], add)
+
+
+@wp.func
+def smoothed_stress(nodal: NodalArrays, tn: wp.vec3i, own: wp.vec3, own_rate: wp.vec3):
+    """The triangle's stress with its yarn part a Sbar_T + (1 - a) C_T E_T (the same for the rates); ``own`` and
+    ``own_rate`` its constant-strain C_T E_T and C_T dE_T/dt."""
+    s0, r0 = _node_stress(nodal, tn[0])
+    s1, r1 = _node_stress(nodal, tn[1])
+    s2, r2 = _node_stress(nodal, tn[2])
+    a = nodal.blend
+    sbar = (s0 + s1 + s2) / 3.0
+    rbar = (r0 + r1 + r2) / 3.0
+    sig = wp.vec3(a * sbar[0] + (1.0 - a) * own[0], a * sbar[1] + (1.0 - a) * own[1], own[2])
+    rate = wp.vec3(a * rbar[0] + (1.0 - a) * own_rate[0], a * rbar[1] + (1.0 - a) * own_rate[1], own_rate[2])
+    return sig, rate
+
+
+def launch_node_sums(term, model, args: SheetArgs) -> None:
+    """Zero the node sums of ``term`` (a smoothed Membrane) and add its triangles' strains to them."""
+    a = term.arrays
+    term.nodal.node_sum.zero_()
+    wp.launch(
+        _strain_to_nodes,
+        dim=term.count,
+        inputs=[a.tri, a.dm_inv, a.area, a.damping, args, term.nodal],
+        device=model.device,
+    )
+
+
+def bind_nodal(avg: NodeAverage, blend: float, device) -> NodalArrays:
+    """The device arrays of ``avg`` with the blend ``a``."""
+    dev = wp.get_device(device)
+    nodal = NodalArrays()
+    nodal.node_sum = wp.zeros(avg.node_count, dtype=wp.vec4, device=dev)
+    nodal.inv_node_area = wp.array(avg.inv_node_area, dtype=float, device=dev)
+    nodal.node_law = wp.array(avg.node_law, dtype=wp.vec3, device=dev)
+    nodal.blend = float(blend)
+    return nodal
