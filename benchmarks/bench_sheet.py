@@ -70,8 +70,13 @@ def main(argv=None) -> int:
     print(f"# {info['cpu']} / {info['device']}, warp {info['warp']}; {args.n} x {args.n} cloth")
     net = warpnet.cloth_grid(args.n, args.n, (1.0, 1.0))
     rows = []
-    for label, bending in (("edges + straight elbows", "straight"), ("membrane + plate (default)", "plate")):
-        mat = warpnet.ClothMaterial(0.2, 2000.0, 2e-5, bending=bending)
+    cases = (
+        ("edges + straight elbows", "straight", 0.0),
+        ("membrane + plate, per-triangle strain", "plate", 0.0),
+        ("membrane + plate (default: node-smoothed yarn strain)", "plate", "auto"),
+    )
+    for label, bending, smoothing in cases:
+        mat = warpnet.ClothMaterial(0.2, 2000.0, 2e-5, bending=bending, membrane_smoothing=smoothing)
         model = net.model(mat, dev, pinned=net.boundary("top"), gravity=(0.0, 0.0, -9.81))
         limit = warpnet.critical_time_step(model)
         plain, graph = time_model(model, 0.5 * limit, args.substeps, args.repeats, dev)
@@ -84,10 +89,11 @@ def main(argv=None) -> int:
             f"| {label} | {model.edge_count} | {model.elbow_count} | {tris} | {limit:.3g} | {1e6 * plain:.0f} | "
             f"{1e6 * graph:.0f} |"
         )
-    base, new = rows[0], rows[1]
+    base, tri, new = rows
     print(
         f"sheet / edge-elbow time per substep: plain {new[3] / base[3]:.2f}x, graph {new[4] / base[4]:.2f}x; "
-        f"per simulated second at dt = limit/2: {new[4] / base[4] * base[2] / new[2]:.2f}x (graph)"
+        f"per simulated second at dt = limit/2: {new[4] / base[4] * base[2] / new[2]:.2f}x (graph); the smoothing "
+        f"against the per-triangle strain: plain {new[3] / tri[3]:.2f}x, graph {new[4] / tri[4]:.2f}x per substep"
     )
     return 0
 

@@ -258,18 +258,19 @@ def _energies(r: dict) -> str:
 
 
 def table_drape(results: list[dict], machine: str, command: str) -> list[str]:
-    """The drape coefficients of ``results`` (benchmarks/cloth_drape.py) per resolution and warp direction, against
-    the grid's."""
+    """The drape coefficients of ``results`` (benchmarks/cloth_drape.py) per resolution, warp direction and membrane
+    smoothing a, against the grid's."""
     rows = [
         f"Measured on {machine} by `{command}`.",
         "",
-        "| n | network | warp [deg] | contact h [mm] | nodes | triangles | substeps | DC at 3 s | KE at 3 s [J] "
-        "| DC settled | KE settled [J] | folds | yarn / shear energy [mJ] | DC / grid DC - 1 |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| n | membrane a | network | warp [deg] | contact h [mm] | nodes | triangles | substeps | DC at 3 s "
+        "| KE at 3 s [J] | DC settled | KE settled [J] | folds | yarn / shear energy [mJ] | DC / grid DC - 1 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     summary = []
-    for n, warp in sorted({(r["n"], r.get("warp_angle", 0.0)) for r in results}):
-        group = [r for r in results if r["n"] == n and r.get("warp_angle", 0.0) == warp and r["history"]]
+    key = lambda r: (r["n"], r.get("smoothing") or 0.0, r.get("warp_angle", 0.0))  # noqa: E731
+    for n, smooth, warp in sorted({key(r) for r in results}):
+        group = [r for r in results if key(r) == (n, smooth, warp) and r["history"]]
         grid = [r for r in group if r["case"] == "grid" and r["contact"] == "h"]
         g = grid[0]["history"][-1]["dc"] if grid else None
         for r in sorted(group, key=lambda r: (r["case"] != "grid", r["contact"] != "h", r["case"])):
@@ -279,17 +280,17 @@ def table_drape(results: list[dict], machine: str, command: str) -> list[str]:
             cut = "" if r.get("complete", True) else f" (cut at {last['t']:.0f} s)"
             label = r["case"] + ("" if r["contact"] == "h" else ' (contact "auto")')
             rows.append(
-                f"| {n} | {label}{cut} | {warp:.0f} | {1e3 * r['contact_thickness']:.1f} | {r['nodes']} | "
-                f"{r['triangles']} | {r['substeps']} | {h3['dc']:.4f} | {h3['ke']:.1e} | {last['dc']:.4f} | "
-                f"{last['ke']:.1e} | {last['folds']} | {_energies(r)} | {rel} |"
+                f"| {n} | {smooth:.3g} | {label}{cut} | {warp:.0f} | {1e3 * r['contact_thickness']:.1f} | "
+                f"{r['nodes']} | {r['triangles']} | {r['substeps']} | {h3['dc']:.4f} | {h3['ke']:.1e} | "
+                f"{last['dc']:.4f} | {last['ke']:.1e} | {last['folds']} | {_energies(r)} | {rel} |"
             )
         others = [r for r in group if r["case"] != "grid" and r["contact"] == "h" and r.get("complete", True)]
         if g is not None and others:
             dev = [r["history"][-1]["dc"] / g - 1 for r in others]
             irr = [d for d, r in zip(dev, others, strict=True) if r["case"].startswith("irregular")]
             summary.append(
-                f"- n = {n}, warp {warp:.0f} deg: grid DC {g:.4f}; the other meshes {100 * min(dev):+.1f} % to "
-                f"{100 * max(dev):+.1f} % from it"
+                f"- n = {n}, a = {smooth:.3g}, warp {warp:.0f} deg: grid DC {g:.4f}; the other meshes "
+                f"{100 * min(dev):+.1f} % to {100 * max(dev):+.1f} % from it"
                 + (f" (irregular seeds {100 * min(irr):+.1f} % to {100 * max(irr):+.1f} %)" if irr else "")
                 + f"; within 5 %: {sum(abs(d) <= 0.05 for d in dev)} of {len(dev)}."
             )

@@ -238,15 +238,16 @@ CAP_TEXT = (
 )
 
 
-def table_cap(ns=(11, 21, 41), smoothing: float = 0.0) -> list[str]:
+def table_cap(ns=(11, 21, 41), variants=(("per triangle", 0.0), ("smoothed", "auto"))) -> list[str]:
     """A 0.2 m square of the drape's material laid on a sphere of radius 1 m (heights z = r^2 / (2 R) imposed), its
     in-plane positions free: the least membrane energy (float64 L-BFGS) over the fishnet energy G a^6 / (288 R^4)
-    (warp and weft inextensible, all the Gaussian curvature taken by the shear gamma = x y / R^2)."""
+    (warp and weft inextensible, all the Gaussian curvature taken by the shear gamma = x y / R^2), for each
+    (label, membrane smoothing) of ``variants``."""
     from scipy.optimize import minimize
 
     a, radius, ks, g = 0.2, 1.0, 2000.0, 20.0
     e_fish = g * a**6 / (288 * radius**4)
-    found = []
+    found = {}
     for kind in ("grid", "irregular", "lattice 30 deg"):
         for n in ns:
             h = a / (n - 1)
@@ -261,28 +262,35 @@ def table_cap(ns=(11, 21, 41), smoothing: float = 0.0) -> list[str]:
                 )
                 x0, tri = ref.delaunay(np.unique(np.round(pts, 12), axis=0))
             x0[:, :2] -= a / 2
-            mem = warpnet.Membrane(x0, tri, (ks, 0.0, ks, g), (1.0, 0.0, 0.0), smoothing=smoothing)
             z = (x0[:, 0] ** 2 + x0[:, 1] ** 2) / (2 * radius)
+            for label, smoothing in variants:
+                mem = warpnet.Membrane(x0, tri, (ks, 0.0, ks, g), (1.0, 0.0, 0.0), smoothing=smoothing)
 
-            def energy(p, mem=mem, z=z):
-                x = np.column_stack([p.reshape(-1, 2), z])
-                return mem.energy_np(x), -mem.forces_np(x)[:, :2].ravel()
+                def energy(p, mem=mem, z=z):
+                    x = np.column_stack([p.reshape(-1, 2), z])
+                    return mem.energy_np(x), -mem.forces_np(x)[:, :2].ravel()
 
-            p0 = (x0[:, :2] - x0[:, :2] ** 3 / (6 * radius**2)).ravel()  # the fishnet's map at leading order
-            g0 = np.linalg.norm(energy(p0)[1])
-            opts = dict(maxiter=20000, maxcor=50, gtol=1e-12 * g0, ftol=1e-15)
-            res = minimize(energy, p0, jac=True, method="L-BFGS-B", options=opts)
-            found.append((kind, n, res.fun / e_fish))
-            print(found[-1], flush=True)
-    grid = {n: e for k, n, e in found if k == "grid"}
-    rows = ["| mesh | nodes per side | E / E_fishnet | / the grid's |", "|---|---|---|---|"]
-    return rows + [f"| {k} | {n} | {e:.4f} | {e / grid[n]:.4f} |" for k, n, e in found]
+                p0 = (x0[:, :2] - x0[:, :2] ** 3 / (6 * radius**2)).ravel()  # the fishnet's map at leading order
+                g0 = np.linalg.norm(energy(p0)[1])
+                opts = dict(maxiter=20000, maxcor=50, gtol=1e-12 * g0, ftol=1e-15)
+                res = minimize(energy, p0, jac=True, method="L-BFGS-B", options=opts)
+                found[kind, n, label] = (res.fun / e_fish, mem.smoothing)
+                print(kind, n, label, found[kind, n, label], flush=True)
+    head = "| mesh | nodes per side |" + "".join(
+        f" {lab} (a = {found['grid', ns[0], lab][1]:.3g}): E / E_fishnet | / the grid's |" for lab, _ in variants
+    )
+    rows = [head, "|---|---|" + "---|---|" * len(variants)]
+    for kind in ("grid", "irregular", "lattice 30 deg"):
+        for n in ns:
+            cells = [(found[kind, n, lab][0], found["grid", n, lab][0]) for lab, _ in variants]
+            rows.append(f"| {kind} | {n} |" + "".join(f" {e:.4f} | {e / eg:.4f} |" for e, eg in cells))
+    return rows
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="coarser meshes, no drape")
-    ap.add_argument("--drape-json", default=None, help="results of benchmarks/cloth_drape.py for table 4")
+    ap.add_argument("--drape-json", nargs="+", default=None, help="results of benchmarks/cloth_drape.py (table 4)")
     ap.add_argument("--drape-machine", default="?", help="the machine that gave --drape-json")
     ap.add_argument("--drape-command", default="python benchmarks/cloth_drape.py", help="the command that did")
     ap.add_argument("--out", default=str(ROOT / "docs" / "cloth_validation.md"))
@@ -295,8 +303,10 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     sections = _drape_only_head(args.out) if args.drape_only else static_sections(args.quick)
     if args.drape_json and not args.quick:
-        with open(args.drape_json) as fh:
-            results = json.load(fh)
+        results = []
+        for path in args.drape_json:
+            with open(path) as fh:
+                results += json.load(fh)
         sections += [
             "## 4. Drape coefficient: the built-in drape from a grid and from other meshes of the same resolution",
             "",

@@ -11,6 +11,10 @@ the tension law of eq. (44) for a sheet (d sigma/dt = C dE/dt, integrated exactl
 every substep like the edges' T. The energy is sum_T A_T/2 E . C E and the forces -A_T P Dm^-T, P = F S, are its
 exact negative gradient. A uniform strain is represented exactly on any triangulation, so stretch and shear do not
 depend on the mesh. Stiffness-proportional damping adds beta C dE/dt to the stress in the force.
+
+With ``smoothing`` a > 0 the warp and weft part of the energy is taken (with weight a) on node-averaged strains,
+which keeps a mesh whose edges do not follow the yarns from locking (warpnet.core.membrane_nodal); the kernel is
+then the same with the yarn stress averaged over the triangle's three nodes.
 """
 
 from __future__ import annotations
