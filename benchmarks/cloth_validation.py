@@ -227,14 +227,14 @@ CAP_TEXT = (
     "shape the flat facets' warp and weft strains pick up the chord errors of their edges; on the grid, whose edges "
     "lie along warp and weft, they are the strains of those edges and the net relieves them edge by edge, while on a "
     "mesh whose edges do not follow the yarns each facet mixes its three edges and the strains cannot all be "
-    "relieved: the sheet stretches its yarns instead of shearing (membrane locking, an error of the discretization "
-    "that vanishes as h -> 0). The drapes show it: settled, the irregular and turned meshes store 6-14 times the "
-    "grid's warp and weft strain energy and less shear energy (the table's yarn / shear column). The static case "
-    "below "
+    "relieved: per triangle, the sheet stretches its yarns instead of shearing (membrane locking, two stiff "
+    "constraints per triangle, about four per node against three degrees of freedom). The static case below "
     "isolates it: a 0.2 m square of the drape's membrane (k_s = 2000 N/m, G = 20 N/m) with its heights set on a "
-    "sphere of R = 1 m and its in-plane positions free; the least membrane energy against the fishnet bound "
-    "G a^6 / (288 R^4) (yarns inextensible, all the curvature taken by shear). Every mesh converges towards the "
-    "same energy, the aligned grid from closest."
+    "sphere of R = 1 m and its in-plane positions free; the least membrane energy against the fishnet energy "
+    "G a^6 / (288 R^4) (yarns inextensible, all the curvature taken by shear), per triangle (a = 0) and with the "
+    'warp and weft energy on node-smoothed strains (the default; docs/cloth_model.md, "Node-smoothed yarn strain"). '
+    "Per triangle every mesh converges slowly towards the same energy, the aligned grid from closest; smoothed, "
+    "every mesh is at that energy already at 10 cells per side, and the meshes agree within 1.2 %."
 )
 
 
