@@ -75,7 +75,7 @@ def test_drape_tiny_run_falls_freely_and_writes_usd(tmp_path):
 def test_drape_cloth_comes_to_rest_on_the_sphere():
     sc = load_scene("drape", {**SMALL, "self_contact.enabled": False})
     model, solver, sim = sc.build("cpu")
-    sim.run(15)  # 0.5 s: it reaches the sphere at ~0.24 s
+    sim.run(30)  # 1 s: it reaches the sphere at ~0.24 s (at 0.5 s the smoothed membrane still bounces by ~1 mm)
     x = sim.state.positions.numpy()
     dist = np.linalg.norm(x - [0.0, 0.0, 0.3], axis=1)
     on_top = np.linalg.norm(x[:, :2], axis=1) < 0.15
@@ -201,7 +201,7 @@ def test_unstable_time_step_is_refused_at_build():
     with pytest.raises(
         SceneError,
         match=r"hanging-cloth\.toml: \[integrator\]: dt = 0\.0006667 s .* exceeds the "
-        r"explicit stability limit .*; use substeps >= 213",
+        r"explicit stability limit .*; use substeps >= 201",
     ):
         sc.build("cpu")
 
