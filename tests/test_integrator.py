@@ -87,7 +87,9 @@ def test_tension_and_moment_do_not_drift():
     assert np.abs(xs).max() < 10.0  # it stayed a bounded oscillation
 
 
-def test_gravity_and_damping_closed_form(device):
+@pytest.mark.parametrize("set_later", [False, True])
+def test_gravity_and_damping_closed_form(device, set_later):
+    """The closed form, with the damping given to the Model or set on it afterwards (``model.damping = alpha``)."""
     g, alpha, dt, n = -9.81, 0.5, 1e-3, 400
     model = warpnet.Model.from_arrays(
         [[0.0, 0, 0], [1.0, 0, 0]],
@@ -96,8 +98,10 @@ def test_gravity_and_damping_closed_form(device):
         0.0,
         device=device,
         gravity=(0, 0, g),
-        damping=alpha,
+        damping=0.0 if set_later else alpha,
     )
+    if set_later:
+        model.damping = alpha
     sim = warpnet.Simulator(model, dt=dt, substeps=n)
     sim.run(1)
     # v_{k+1} = (v_k + g dt) / (1 + alpha dt), x_{k+1} = x_k + dt v_{k+1}

@@ -50,8 +50,9 @@ def auto_blend(law: np.ndarray) -> float:
 
     It holds the in-plane modes of a free patch that the node strains alone leave too soft (a = 1 on a grid: the
     lowest mode of an isotropic sheet 30 % low) without bringing back the locking of a = 0 (the lowest ten modes of a
-    grid, an irregular mesh and a turned lattice spread by 2-4 times on a shear-soft cloth); measured over
-    G / sqrt(C11 C22) = 0.01-0.5 in docs/cloth_model.md ("Node-smoothed yarn strain")."""
+    grid, an irregular mesh and a turned lattice spread by up to 371 % on a shear-soft cloth); measured over
+    G / sqrt(C11 C22) = 0.01-0.5 by benchmarks/membrane_modes.py (docs/cloth_model.md, "Node-smoothed yarn
+    strain")."""
     c = np.mean(np.asarray(law, dtype=np.float64).reshape(-1, 4), axis=0)
     k = float(np.sqrt(c[0] * c[2]))
     return 0.0 if k <= 0.0 else float(np.clip(1.0 - 0.5 * c[3] / k, 0.0, 1.0))
