@@ -232,24 +232,28 @@ DRAPE_TEXT = (
 
 
 DRAPE_FINDINGS = (
-    "**Reading.** Per triangle (a = 0) a mesh whose edges do not follow warp and weft drapes stiffer than the grid, "
+    "**Reading.** At the built-in drape's own resolution (n = 64) the node-smoothed membrane meets the 5 %: the "
+    "four irregular seeds lie -4.0 %, -2.7 %, -2.6 % and +2.8 % from the grid, and hold 0.86-0.95 times the grid's "
+    "yarn energy; the lattice turned by 30 degrees lies at -6.9 %. Per triangle (a = 0) the one seed run at n = 64 "
+    "lies +13.1 % from its grid and holds 2.7 times its yarn energy. At lower resolutions, a mesh whose edges do "
+    "not follow warp and weft drapes stiffer than the grid per triangle, "
     "and its settled sheet holds 3.5-14 times the grid's yarn (warp + weft) strain energy: membrane locking (the "
     "sphere cap below). With the node-smoothed yarn strain the irregular and turned meshes hold 1.0-1.7 times the "
     "grid's yarn energy at n >= 24, the turned lattice (the worst mesh per triangle, +25 % to +86 %) comes within "
     "-3 % to +8 % of the grid, and at n = 24 every mesh is within 5 % of the grid (against 1 of 3 per triangle). The "
     "5 % is not met at 32 and 48 nodes per side: the five irregular seeds lie -4 % to +14 % (n = 32) and +4 % to "
     "+20 % (n = 48) from the grid (means +6 % and +11 %; per triangle the two seeds run lay +5 % to +20 %), all "
-    "above it at n = 48. That remaining excess is not in the yarn energy (the irregular meshes' within 12 % of the "
+    "above it at n = 48. That excess is not in the yarn energy (the irregular meshes' within 12 % of the "
     "grid's at n = 48) and its source is not identified by these runs. Part of it is the scatter of the measurement "
-    "itself: the seeds spread among themselves by 19 % (n = 32) and 15 % (n = 48), and two yarn-aligned meshes "
+    "itself: the seeds spread among themselves by 19 % (n = 32), 15 % (n = 48) and 7 % (n = 64), and two "
+    "yarn-aligned meshes "
     "that do not lock (the grid with the warp along x, the lattice turned by 30 degrees with the warp turned with "
     "it) differ by +2 % and +7 % per triangle and by +10 % and -4 % smoothed at n = 24 and 32. With the warp at "
     "30 degrees the grid is the mesh across the yarns: per triangle it holds 5-6 times the lattice's yarn energy yet "
     "drapes within 1-6 % of it, smoothed 1.5 times and 5-12 %, so at these resolutions the fold pattern moves the "
     "coefficient by as much as the locking does. Node strains alone (a = 1) do not change the picture "
     "(irregular-7 +8 % and +10 % at n = 24 and 48). At n = 16 (h = 6.7 cm, 4-5 elements per fold) no variant is "
-    "within 5 %. The GPU runs at 64 x 64 and 128 x 128 that would show whether the remaining gap closes were not "
-    "made here."
+    "within 5 %. The n = 128 drape (a GPU run) has not been made."
 )
 
 
