@@ -104,9 +104,14 @@ def _stale(tmp):
 
 
 def _signal_run(tmp, sig):
-    """A spin-up in a child process, interrupted by ``sig`` once its temporaries exist."""
+    """A spin-up in a child process, interrupted by ``sig`` once its temporaries exist.
+
+    The child makes SIGINT raise KeyboardInterrupt, as in a terminal: a job started in the background by a
+    non-interactive shell (a CI runner's, nohup's) inherits SIGINT ignored, and Ctrl-C cannot reach it there.
+    """
     out = tmp / "o"
     code = (
+        "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "from warpnet.beams.spinup import run_spin_up\n"
         f"run_spin_up('chain', 'printed', segments=4, duration=200.0, out_dir={str(out)!r}, progress=False)"
     )
@@ -117,10 +122,10 @@ def _signal_run(tmp, sig):
     time.sleep(0.3)
     child.send_signal(sig)
     try:
-        child.wait(timeout=30)
+        child.communicate(timeout=30)
     except subprocess.TimeoutExpired:
         child.kill()
-        return "hang", []
+        return "hang", child.communicate()[1][-300:]
     return child.returncode, sorted(p.name for p in out.iterdir())
 
 
