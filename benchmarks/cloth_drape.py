@@ -109,10 +109,17 @@ def fold_count(img: np.ndarray, lo: np.ndarray, pixel: float = 1e-3, prominence:
 
 
 def drape_scene(
-    kind: str, n: int, contact: str, duration: float, warp_angle: float = 0.0, smoothing: float | str | None = None
+    kind: str,
+    n: int,
+    contact: str,
+    duration: float,
+    warp_angle: float = 0.0,
+    smoothing: float | str | None = None,
+    shift: tuple[float, float] = (0.0, 0.0),
 ):
     """The drape scene with the network of ``kind`` at resolution n (module docstring), warp at ``warp_angle``
-    degrees from x, the membrane's ``smoothing`` (None: the material's default)."""
+    degrees from x, the membrane's ``smoothing`` (None: the material's default), the sheet dropped ``shift`` [m]
+    off the sphere's axis in x and y."""
     import warpnet
 
     over = {"network": dict(nx=n, ny=n), "run": dict(duration=duration), "material": {}}
@@ -122,11 +129,13 @@ def drape_scene(
     if smoothing is not None:
         over["material"]["membrane_smoothing"] = smoothing if smoothing == "auto" else float(smoothing)
     base = warpnet.load_scene("drape", {"material": over["material"]})
+    origin = np.asarray(base.network["origin"], dtype=float) + [shift[0], shift[1], 0.0]
+    over["network"]["origin"] = origin.tolist()
     over["integrator"] = dict(substeps=max(1, math.ceil(base.integrator["substeps"] * (n - 1) / 63.0)))
     net = None
     if kind != "grid":
         x, tri = sheet_mesh(kind, n)
-        net = warpnet.from_mesh((x + np.asarray(base.network["origin"]), tri), weld=False)
+        net = warpnet.from_mesh((x + origin, tri), weld=False)
         # the scene's dt is about half the grid's explicit limit; a Delaunay mesh's limit is lower (short edges)
         limit = warpnet.critical_time_step(net.model(base.material, "cpu"))
         need = math.ceil(2.0 / (base.run["fps"] * limit))
@@ -154,6 +163,7 @@ def run_case(
     sink=None,
     warp_angle: float = 0.0,
     smoothing: float | str | None = None,
+    shift: tuple[float, float] = (0.0, 0.0),
 ) -> dict:
     """Drape one case for the scene's ``duration``, then ``settle`` s more with the air damping raised to
     ``settle_damping`` [1/s] (the statics do not depend on a viscous damping); DC, folds and kinetic energy every
@@ -161,7 +171,7 @@ def run_case(
     import warpnet
     from warpnet.core.sim import Simulator
 
-    sc = drape_scene(kind, n, contact, duration, warp_angle, smoothing)
+    sc = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift)
     model, solver, sim = sc.build(device)
     tris = warpnet.cloth.mesh.triangles(model.faces, model.node_count)
     mass = model.node_mass_np.astype(np.float64)
@@ -169,6 +179,7 @@ def run_case(
     out = dict(case=kind, n=n, contact=contact, nodes=model.node_count, triangles=len(tris), substeps=sim.substeps)
     out.update(mean_edge=h_mean, damping=model.damping, settle=settle, settle_damping=settle_damping)
     out["warp_angle"] = warp_angle
+    out["shift"] = [float(shift[0]), float(shift[1])]
     membrane = [t for t in model.terms if type(t).__name__ == "Membrane"]
     out["smoothing"] = membrane[0].smoothing if membrane else None
     term = [t for t in solver.force_terms if type(t).__name__ == "SelfContact"]
@@ -263,6 +274,10 @@ def _energies(r: dict) -> str:
     return f"{1e3 * r['energy_yarns']:.2f} / {1e3 * r['energy_shear']:.2f}"
 
 
+def _shifted(r: dict) -> bool:
+    return any(r.get("shift", (0.0, 0.0)))
+
+
 def table_drape(results: list[dict], machine: str, command: str) -> list[str]:
     """The drape coefficients of ``results`` (benchmarks/cloth_drape.py) per resolution, warp direction and membrane
     smoothing a, against the grid's."""
@@ -277,20 +292,22 @@ def table_drape(results: list[dict], machine: str, command: str) -> list[str]:
     key = lambda r: (r["n"], r.get("smoothing") or 0.0, r.get("warp_angle", 0.0))  # noqa: E731
     for n, smooth, warp in sorted({key(r) for r in results}):
         group = [r for r in results if key(r) == (n, smooth, warp) and r["history"]]
-        grid = [r for r in group if r["case"] == "grid" and r["contact"] == "h"]
+        grid = [r for r in group if r["case"] == "grid" and r["contact"] == "h" and not _shifted(r)]
         g = grid[0]["history"][-1]["dc"] if grid else None
-        for r in sorted(group, key=lambda r: (r["case"] != "grid", r["contact"] != "h", r["case"])):
+        for r in sorted(group, key=lambda r: (r["case"] != "grid", r["contact"] != "h", r["case"], r.get("shift"))):
             h3 = min(r["history"], key=lambda e: abs(e["t"] - 3.0))
             last = r["history"][-1]
             rel = "" if g is None or r is grid[0] else f"{100 * (last['dc'] / g - 1):+.1f} %"
             cut = "" if r.get("complete", True) else f" (cut at {last['t']:.0f} s)"
             label = r["case"] + ("" if r["contact"] == "h" else ' (contact "auto")')
+            label += f" dropped ({1e3 * r['shift'][0]:g}, {1e3 * r['shift'][1]:g}) mm off" if _shifted(r) else ""
             rows.append(
                 f"| {n} | {smooth:.3g} | {label}{cut} | {warp:.0f} | {1e3 * r['contact_thickness']:.1f} | "
                 f"{r['nodes']} | {r['triangles']} | {r['substeps']} | {h3['dc']:.4f} | {h3['ke']:.1e} | "
                 f"{last['dc']:.4f} | {last['ke']:.1e} | {last['folds']} | {_energies(r)} | {rel} |"
             )
-        others = [r for r in group if r["case"] != "grid" and r["contact"] == "h" and r.get("complete", True)]
+        done = [r for r in group if r["contact"] == "h" and r.get("complete", True)]
+        others = [r for r in done if r["case"] != "grid" and not _shifted(r)]
         if g is not None and others:
             dev = [r["history"][-1]["dc"] / g - 1 for r in others]
             irr = [d for d, r in zip(dev, others, strict=True) if r["case"].startswith("irregular")]
@@ -299,6 +316,18 @@ def table_drape(results: list[dict], machine: str, command: str) -> list[str]:
                 f"{100 * min(dev):+.1f} % to {100 * max(dev):+.1f} % from it"
                 + (f" (irregular seeds {100 * min(irr):+.1f} % to {100 * max(irr):+.1f} %)" if irr else "")
                 + f"; within 5 %: {sum(abs(d) <= 0.05 for d in dev)} of {len(dev)}."
+            )
+        drops = {c: [r["history"][-1]["dc"] for r in done if r["case"] == c] for c in {r["case"] for r in done}}
+        drops = {c: d for c, d in drops.items() if any(_shifted(r) for r in done if r["case"] == c)}
+        ref = float(np.mean(drops["grid"])) if "grid" in drops else None
+        for case, dcs in sorted(drops.items(), key=lambda kv: kv[0] != "grid"):
+            mean = float(np.mean(dcs))
+            summary.append(
+                f"- n = {n}, a = {smooth:.3g}, warp {warp:.0f} deg, {case} dropped on and off the axis "
+                f"({len(dcs)} drops): DC {min(dcs):.4f} to {max(dcs):.4f}, mean {mean:.4f}, spread "
+                f"{100 * (max(dcs) - min(dcs)) / mean:.1f} % of it"
+                + (f"; mean {100 * (mean / ref - 1):+.1f} % from the grid's" if ref and case != "grid" else "")
+                + "."
             )
     return rows + [""] + summary
 
@@ -315,6 +344,9 @@ def main(argv=None) -> int:
     ap.add_argument("--warp-angle", type=float, default=0.0, help="[deg] the warp direction from x (all cases)")
     ap.add_argument(
         "--smoothing", default=None, help='the membrane smoothing, "auto" or a weight in [0, 1] (default: the material)'
+    )
+    ap.add_argument(
+        "--shift", type=float, nargs=2, default=[0.0, 0.0], metavar=("DX", "DY"), help="[mm] the drop off the axis"
     )
     ap.add_argument("--device", default=None)
     ap.add_argument("--jobs", type=int, default=1, help="cases run as this many processes at once")
@@ -343,6 +375,7 @@ def main(argv=None) -> int:
                 sink,
                 args.warp_angle,
                 args.smoothing,
+                (1e-3 * args.shift[0], 1e-3 * args.shift[1]),
             )
             results.append(r)
             print(json.dumps(results[-1]), flush=True)
@@ -365,10 +398,11 @@ def main(argv=None) -> int:
             if args.deadline and time.perf_counter() - t_start > args.deadline:
                 print(f"deadline: skipped {k} n={n} contact={c}", flush=True)
                 continue
-            part = tmpdir / f"{k}_{n}_{c}.json"
+            part = tmpdir / f"{k}_{n}_{c}_{args.shift[0]:g}_{args.shift[1]:g}.json"
             cmd = [sys.executable, __file__, "--n", str(n), "--cases", k, "--contact", c, "--json", str(part)]
             cmd += ["--duration", str(args.duration), "--every", str(args.every), "--settle", str(args.settle)]
             cmd += ["--settle-damping", str(args.settle_damping), "--warp-angle", str(args.warp_angle)]
+            cmd += ["--shift", *map(str, args.shift)]
             cmd += ["--device", args.device] if args.device else []
             cmd += ["--smoothing", str(args.smoothing)] if args.smoothing is not None else []
             running.append((subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log), part))

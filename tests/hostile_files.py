@@ -250,7 +250,12 @@ MESH = [
         usda("[(0,0,0), (1,0,0), (1,1,0)]", "[4]", "[0, 1, 2]"),
         r"md.usda.*faceVertex",
     ),
-    ("USD point inf", "mi.usda", usda("[(0,0,0), (inf,0,0), (1,1,0)]", "[3]", "[0, 1, 2]"), r"mi.usda.*not finite"),
+    (
+        "USD point inf",
+        "mi.usda",
+        usda("[(0,0,0), (inf,0,0), (1,1,0)]", "[3]", "[0, 1, 2]"),
+        r"mi.usda: mesh /M: points\[1\] is not finite: \[inf, 0.0, 0.0\]",
+    ),
 ]
 for name, fname, data, pat in MESH:
     add(G, name, lambda tmp, fname=fname, data=data: from_mesh(write(tmp, fname, data)), Err((V,), pat))

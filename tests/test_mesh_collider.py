@@ -133,3 +133,8 @@ def test_from_usd_reads_animation_in_world_meters_and_seconds(tmp_path):
     np.testing.assert_allclose(deforming.points[1][:, 2], 0.1)
     with pytest.raises(FileNotFoundError, match="collider mesh file not found"):
         MeshCollider.from_file(tmp_path / "nope.usda")
+    # a point that is not finite at one time sample: named with its sample and the file's value
+    flap.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.where(pts == 100, np.float32("nan"), pts)), 13.0)
+    stage.Save()
+    with pytest.raises(ValueError, match=r"mesh /Flap at time code 13: points\[1\] is not finite: \[nan, 0.0, 0.0\]"):
+        MeshCollider.from_file(path, "/Flap")

@@ -114,6 +114,16 @@ def _to_world(stage, prim, t) -> np.ndarray:
     return m @ np.diag([*([UsdGeom.GetStageMetersPerUnit(stage)] * 3), 1.0])
 
 
+def _finite_points(label: str, prim, pts, at: str = "") -> np.ndarray:
+    """``pts`` as (n, 3) float64, or a ``ValueError`` naming the first point that is not finite, with the file's
+    value (checked before the transform, which would smear one inf over the point's other coordinates)."""
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
+    if len(bad):
+        raise ValueError(f"{label}: mesh {prim.GetPath()}{at}: points[{bad[0]}] is not finite: {pts[bad[0]].tolist()}")
+    return pts
+
+
 def _apply(m: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return pts @ m[:3, :3] + m[3, :3]
 
@@ -156,7 +166,7 @@ def read_mesh_prims(path: str | os.PathLike, prim_paths=None) -> tuple[list[Sour
         )
         if pts is None or counts is None or idx is None:
             raise ValueError(f"{label}: mesh {prim.GetPath()} lacks points, faceVertexCounts or faceVertexIndices")
-        pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+        pts = _finite_points(label, prim, pts)
         counts, idx = polygons(f"{label}: mesh {prim.GetPath()}", counts, idx, len(pts))
         m = _to_world(stage, prim, t)
         normals = (
@@ -284,7 +294,8 @@ def read_animated_mesh(path: str | os.PathLike, prim_path: str | None = None):
         pts = mesh.GetPointsAttr().Get(tc)
         if pts is None:
             raise ValueError(f"{label}: mesh {prim.GetPath()} has no points")
-        frames.append(_apply(_to_world(stage, prim, tc), np.asarray(pts, dtype=np.float64).reshape(-1, 3)))
+        at = "" if tc == px.Usd.TimeCode.Default() else f" at time code {float(tc):g}"
+        frames.append(_apply(_to_world(stage, prim, tc), _finite_points(label, prim, pts, at)))
     if len({len(f) for f in frames}) != 1:
         raise ValueError(f"{label}: mesh {prim.GetPath()}: the point count changes over time (not supported)")
     start, tcps = time_origin(stage)
