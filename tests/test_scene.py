@@ -206,6 +206,18 @@ def test_unstable_time_step_is_refused_at_build():
         sc.build("cpu")
 
 
+def test_time_step_between_the_bound_and_the_exact_limit_is_accepted():
+    """A 12 x 12 hanging cloth: the bound asks for 35 substeps per frame, the exact limit (1.30 x the bound) for
+    27; 30 runs at dt below the exact limit and is accepted, 26 is refused with the exact count."""
+    model, _, sim = load_scene("hanging-cloth", {**SMALL, "integrator.substeps": 30}).build("cpu")
+    frame = 1 / load_scene("hanging-cloth").run["fps"]
+    bound, exact = critical_time_step(model), critical_time_step(model, exact=True)
+    assert math.ceil(frame / bound) == 35 and math.ceil(frame / exact) == 27
+    assert bound < sim.dt < exact
+    with pytest.raises(SceneError, match=r"explicit stability limit ~0\.001238 s .*; use substeps >= 27"):
+        load_scene("hanging-cloth", {**SMALL, "integrator.substeps": 26}).build("cpu")
+
+
 def test_bad_files(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[network]\nnx = \n")

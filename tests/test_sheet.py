@@ -273,6 +273,20 @@ def test_stability_bound_covers_the_sheet_terms():
     assert warpnet.critical_time_step(model) < warpnet.critical_time_step(stiff)
 
 
+def test_exact_limit_sparse_equals_dense_on_an_irregular_sheet():
+    """The sheet's exact limit by Lanczos on the sparse stiffness equals the dense eigenvalue (float64), and lies
+    above the Gershgorin bound, on an irregular mesh with the default (node-smoothed) membrane and the plate."""
+    from warpnet.core.stability import _exact_limit
+
+    x, tris = ref.delaunay(ref.strip_points(0.1, 0.1, 0.0, 0.01, "irregular", seed=3))
+    net = warpnet.from_mesh((x, tris), weld=False)
+    model = net.model(warpnet.ClothMaterial(0.2, 1e3, 1e-4, shear_stiffness=30.0), "cpu")
+    assert 3 * model.node_count > 300
+    dense, sparse = _exact_limit(model, dense_below=10**9), _exact_limit(model, dense_below=0)
+    assert sparse == pytest.approx(dense, rel=1e-7)
+    assert warpnet.critical_time_step(model) <= dense * (1 + 1e-9)
+
+
 def test_material_checks():
     with pytest.raises(ValueError, match="poisson"):
         warpnet.ClothMaterial(0.2, 1e3, poisson=0.6)

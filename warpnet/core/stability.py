@@ -2,8 +2,9 @@
 
 For the linearised network M a = -K u, symplectic Euler is stable while dt < 2 / omega_max, omega_max^2 the
 largest eigenvalue of M^-1 K. :func:`critical_time_step` bounds it cheaply for any network (Gershgorin);
-``exact=True`` computes it from the dense tangent stiffness of :class:`~warpnet.core.statics.LinearStatics`
-(networks of up to a few thousand nodes). Used by the spin-up, the scenes and the examples.
+``exact=True`` computes it from the tangent stiffness: dense from :class:`~warpnet.core.statics.LinearStatics`
+for edge and elbow networks (up to a few thousand nodes), sparse with Lanczos for the sheet terms. Used by the
+spin-up, the scenes and the examples.
 """
 
 from __future__ import annotations
@@ -12,6 +13,9 @@ import numpy as np
 
 from .statics import LinearStatics
 from .topology import edge_lengths
+
+DENSE_BELOW = 3000
+"""Unknowns (3 per free node) below which the exact limit of a sheet takes a dense eigenvalue; above, Lanczos."""
 
 
 def critical_time_step(model, *, exact: bool = False) -> float:
@@ -24,7 +28,11 @@ def critical_time_step(model, *, exact: bool = False) -> float:
     their rest stiffness, and their stiffness-proportional damping beta shortens the limit to
     2/omega (sqrt(1 + zeta^2) - zeta), zeta = beta omega / 2. Contact and wind terms are not included.
 
-    With ``exact`` the limit is 2 / sqrt(max eig(M^-1 K)) of the tangent stiffness about X0 (dense; small networks).
+    With ``exact`` the limit is 2 / sqrt(max eig(M^-1 K)) of the tangent stiffness about X0: dense for edge and
+    elbow networks (small ones); for the sheet terms the stiffness is assembled sparse by central differences
+    (float64) and its largest eigenvalue found by Lanczos (``scipy.sparse.linalg.eigsh``) above
+    ``DENSE_BELOW`` unknowns: about 30 s for a 64 x 64 sheet on one CPU core. On the built-in drape's sheet the
+    exact limit is 1.3 times the bound.
     """
     if exact:
         return _exact_limit(model)
@@ -61,18 +69,14 @@ def _damped_limit(omega: float, beta: float) -> float:
     return 2.0 / omega * (np.sqrt(1.0 + zeta * zeta) - zeta)
 
 
-def _exact_limit(model) -> float:
+def _exact_limit(model, dense_below: int = DENSE_BELOW) -> float:
     if model.terms:
         from .equilibrium import color_nodes, node_graph, tangent_stiffness
 
         free = np.flatnonzero(~model.fixed)
         adj = node_graph(model)
         br, bc, blocks = tangent_stiffness(model, model.initial_positions, free, adj, color_nodes(adj, free))
-        k = np.zeros((3 * len(free), 3 * len(free)))
-        for r, c, b in zip(br, bc, blocks, strict=True):
-            k[3 * r : 3 * r + 3, 3 * c : 3 * c + 3] = b
-        rm = 1.0 / np.sqrt(np.repeat(model.node_mass_np[free], 3))
-        lam = np.linalg.eigvalsh(rm[:, None] * k * rm[None, :]).max()
+        lam = _largest_eigenvalue(br, bc, blocks, np.repeat(model.node_mass_np[free], 3), dense_below)
         if lam <= 0:
             return float("inf")
         return _damped_limit(float(np.sqrt(lam)), max(t.damping for t in model.terms))
@@ -81,3 +85,22 @@ def _exact_limit(model) -> float:
     r = 1.0 / np.sqrt(st.mass)
     lam = np.linalg.eigvalsh(r[:, None] * st.stiffness * r[None, :]).max()
     return float("inf") if lam <= 0 else 2.0 / float(np.sqrt(lam))
+
+
+def _largest_eigenvalue(br, bc, blocks, mass: np.ndarray, dense_below: int = DENSE_BELOW) -> float:
+    """Largest eigenvalue of M^-1/2 K M^-1/2, K given as 3x3 blocks (block rows, block columns, blocks): dense
+    below ``dense_below`` unknowns, else Lanczos on the sparse matrix (``scipy.sparse.linalg.eigsh``)."""
+    n = len(mass)
+    rows = (3 * np.asarray(br)[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2).ravel()
+    cols = (3 * np.asarray(bc)[:, None, None] + np.arange(3)[None, None, :]).repeat(3, axis=1).ravel()
+    rm = 1.0 / np.sqrt(mass)
+    vals = np.asarray(blocks).ravel() * rm[rows] * rm[cols]
+    if n < dense_below:
+        a = np.zeros((n, n))
+        np.add.at(a, (rows, cols), vals)
+        return float(np.linalg.eigvalsh(a).max())
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import eigsh
+
+    a = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    return float(eigsh(a, k=1, which="LA", tol=1e-8, return_eigenvectors=False)[0])

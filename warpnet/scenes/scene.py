@@ -21,6 +21,10 @@ from .schema import SceneError, _merge, parse_tables, tomllib
 SCENE_DIR = Path(__file__).parent
 """Folder of the built-in scene files."""
 
+EXACT_CHECK_NODES = 20_000
+"""Networks up to this size get the exact stability limit when the asked dt exceeds the bound by at most 2x
+(seconds to a minute or two to compute); larger ones are held to the bound."""
+
 
 @dataclass
 class Scene:
@@ -260,6 +264,9 @@ class Scene:
             except ValueError as exc:
                 raise SceneError(str(exc)) from None
         dt = frame_dt / substeps
+        if limit < dt <= 2.0 * limit and model.node_count <= EXACT_CHECK_NODES:
+            # above the cheap bound, within the factor 2 it may be off by: the exact limit decides
+            limit = critical_time_step(model, exact=True)
         if dt > limit:
             need = math.ceil(frame_dt / limit)
             raise SceneError(
