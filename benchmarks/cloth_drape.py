@@ -116,10 +116,12 @@ def drape_scene(
     warp_angle: float = 0.0,
     smoothing: float | str | None = None,
     shift: tuple[float, float] = (0.0, 0.0),
+    dt_fraction: float | None = None,
 ):
     """The drape scene with the network of ``kind`` at resolution n (module docstring), warp at ``warp_angle``
     degrees from x, the membrane's ``smoothing`` (None: the material's default), the sheet dropped ``shift`` [m]
-    off the sphere's axis in x and y."""
+    off the sphere's axis in x and y; with ``dt_fraction`` the substep is that fraction of the sheet's exact
+    explicit limit (``critical_time_step(model, exact=True)``) instead of the scene's."""
     import warpnet
 
     over = {"network": dict(nx=n, ny=n), "run": dict(duration=duration), "material": {}}
@@ -145,6 +147,10 @@ def drape_scene(
         over["self_contact"] = dict(thickness=0.85 * math.sqrt(2.0 * SHEET**2 / ntri))
     elif contact != "auto":
         raise ValueError(f"contact = {contact!r}: expected 'auto' or 'h'")
+    if dt_fraction:
+        probe = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift)
+        limit = warpnet.critical_time_step(probe.build("cpu")[0], exact=True)
+        over["integrator"]["substeps"] = math.ceil(1.0 / (base.run["fps"] * dt_fraction * limit))
     sc = base.with_overrides(over)
     if net is not None:
         sc.cloth = lambda: copy.deepcopy(net)  # the scene's builder, with this network instead of its grid
@@ -164,6 +170,7 @@ def run_case(
     warp_angle: float = 0.0,
     smoothing: float | str | None = None,
     shift: tuple[float, float] = (0.0, 0.0),
+    dt_fraction: float | None = None,
 ) -> dict:
     """Drape one case for the scene's ``duration``, then ``settle`` s more with the air damping raised to
     ``settle_damping`` [1/s] (the statics do not depend on a viscous damping); DC, folds and kinetic energy every
@@ -171,7 +178,7 @@ def run_case(
     import warpnet
     from warpnet.core.sim import Simulator
 
-    sc = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift)
+    sc = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift, dt_fraction)
     model, solver, sim = sc.build(device)
     tris = warpnet.cloth.mesh.triangles(model.faces, model.node_count)
     mass = model.node_mass_np.astype(np.float64)
@@ -180,6 +187,7 @@ def run_case(
     out.update(mean_edge=h_mean, damping=model.damping, settle=settle, settle_damping=settle_damping)
     out["warp_angle"] = warp_angle
     out["shift"] = [float(shift[0]), float(shift[1])]
+    out["dt_fraction"] = dt_fraction
     membrane = [t for t in model.terms if type(t).__name__ == "Membrane"]
     out["smoothing"] = membrane[0].smoothing if membrane else None
     term = [t for t in solver.force_terms if type(t).__name__ == "SelfContact"]
@@ -294,7 +302,7 @@ def table_drape(results: list[dict], machine: str, command: str) -> list[str]:
         group = [r for r in results if key(r) == (n, smooth, warp) and r["history"]]
         grid = [r for r in group if r["case"] == "grid" and r["contact"] == "h" and not _shifted(r)]
         g = grid[0]["history"][-1]["dc"] if grid else None
-        for r in sorted(group, key=lambda r: (r["case"] != "grid", r["contact"] != "h", r["case"], r.get("shift"))):
+        for r in sorted(group, key=lambda r: (r["case"] != "grid", r["contact"] != "h", r["case"], r.get("shift") or [0.0, 0.0])):
             h3 = min(r["history"], key=lambda e: abs(e["t"] - 3.0))
             last = r["history"][-1]
             rel = "" if g is None or r is grid[0] else f"{100 * (last['dc'] / g - 1):+.1f} %"
@@ -348,6 +356,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--shift", type=float, nargs=2, default=[0.0, 0.0], metavar=("DX", "DY"), help="[mm] the drop off the axis"
     )
+    ap.add_argument("--dt-fraction", type=float, default=None, help="substep = this x the exact explicit limit")
     ap.add_argument("--device", default=None)
     ap.add_argument("--jobs", type=int, default=1, help="cases run as this many processes at once")
     ap.add_argument("--json", required=True, help="results file (one JSON object per case, a list)")
@@ -376,6 +385,7 @@ def main(argv=None) -> int:
                 args.warp_angle,
                 args.smoothing,
                 (1e-3 * args.shift[0], 1e-3 * args.shift[1]),
+                args.dt_fraction,
             )
             results.append(r)
             print(json.dumps(results[-1]), flush=True)
@@ -398,11 +408,12 @@ def main(argv=None) -> int:
             if args.deadline and time.perf_counter() - t_start > args.deadline:
                 print(f"deadline: skipped {k} n={n} contact={c}", flush=True)
                 continue
-            part = tmpdir / f"{k}_{n}_{c}_{args.shift[0]:g}_{args.shift[1]:g}.json"
+            part = tmpdir / f"{k}_{n}_{c}_{args.shift[0]:g}_{args.shift[1]:g}_{args.dt_fraction}.json"
             cmd = [sys.executable, __file__, "--n", str(n), "--cases", k, "--contact", c, "--json", str(part)]
             cmd += ["--duration", str(args.duration), "--every", str(args.every), "--settle", str(args.settle)]
             cmd += ["--settle-damping", str(args.settle_damping), "--warp-angle", str(args.warp_angle)]
             cmd += ["--shift", *map(str, args.shift)]
+            cmd += ["--dt-fraction", str(args.dt_fraction)] if args.dt_fraction else []
             cmd += ["--device", args.device] if args.device else []
             cmd += ["--smoothing", str(args.smoothing)] if args.smoothing is not None else []
             running.append((subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log), part))
