@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import common  # noqa: E402
 import sheet_reference as ref  # noqa: E402
-from cloth_drape import DRAPE_FINDINGS, DRAPE_TEXT, table_drape  # noqa: E402
+from drape_report import DRAPE_FINDINGS, DRAPE_TEXT, table_drape  # noqa: E402
 
 import warpnet  # noqa: E402
 from warpnet.core.equilibrium import residual_forces  # noqa: E402
