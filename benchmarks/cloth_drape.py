@@ -145,8 +145,10 @@ def drape_scene(
     ntri = 2 * (n - 1) ** 2 if net is None else len(net.faces)
     if contact == "h":
         over["self_contact"] = dict(thickness=0.85 * math.sqrt(2.0 * SHEET**2 / ntri))
+    elif contact == "off":
+        over["self_contact"] = dict(enabled=False)
     elif contact != "auto":
-        raise ValueError(f"contact = {contact!r}: expected 'auto' or 'h'")
+        raise ValueError(f"contact = {contact!r}: expected 'auto', 'h' or 'off'")
     if dt_fraction:
         probe = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift)
         limit = warpnet.critical_time_step(probe.build("cpu")[0], exact=True)
@@ -232,7 +234,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, nargs="+", default=[32])
     ap.add_argument("--cases", nargs="+", default=["grid", "irregular-7"])
-    ap.add_argument("--contact", nargs="+", default=["auto", "h"], choices=["auto", "h"])
+    ap.add_argument("--contact", nargs="+", default=["auto", "h"], choices=["auto", "h", "off"])
     ap.add_argument("--duration", type=float, default=3.0, help="[s] the drop (the scene's own run)")
     ap.add_argument("--every", type=float, default=1.0, help="[s] between measurements")
     ap.add_argument("--settle", type=float, default=3.0, help="[s] of settling after the scene's run")

@@ -58,7 +58,11 @@ DRAPE_FINDINGS = (
     "four drops irregular-7 lies +9.7 %, +8.1 % and +5.1 % above the grid at n = 32, 48 and 64: the irregular "
     "meshes' excess at 32 and 48 nodes per side is a bias and not only the scatter, and it is about 5 % at the "
     "built-in resolution. Against the grid's mean over its drops the meshes dropped on the axis at n = 64 lie "
-    "-1.7 % to +8.6 % (4 of 5 within 5 %; irregular-1 at +8.6 %)."
+    "-1.7 % to +8.6 % (4 of 5 within 5 %; irregular-1 at +8.6 %). The bias is not the self-contact: with it off "
+    "(`--contact off`, n = 32, the same four drops; docs/data/drape_off/) the sheets settle lower (the grid's mean "
+    "DC 0.0696) and irregular-7's mean still lies +7.0 % above the grid's (spreads 6.4 % and 17.1 %). Nor is it the "
+    "plate: on a free square a bend of 10 nodes per wavelength has the continuum's energy within 3 % on the grid "
+    "and on an irregular mesh alike (tests/test_sheet.py), and quadratic shapes are exact on any mesh."
 )
 
 
