@@ -117,11 +117,13 @@ def drape_scene(
     smoothing: float | str | None = None,
     shift: tuple[float, float] = (0.0, 0.0),
     dt_fraction: float | None = None,
+    extra: dict | None = None,
 ):
     """The drape scene with the network of ``kind`` at resolution n (module docstring), warp at ``warp_angle``
     degrees from x, the membrane's ``smoothing`` (None: the material's default), the sheet dropped ``shift`` [m]
     off the sphere's axis in x and y; with ``dt_fraction`` the substep is that fraction of the sheet's exact
-    explicit limit (``critical_time_step(model, exact=True)``) instead of the scene's."""
+    explicit limit (``critical_time_step(model, exact=True)``) instead of the scene's; ``extra``: further scene
+    overrides ({"colliders.0.friction": 0.0})."""
     import warpnet
 
     over = {"network": dict(nx=n, ny=n), "run": dict(duration=duration), "material": {}}
@@ -150,10 +152,10 @@ def drape_scene(
     elif contact != "auto":
         raise ValueError(f"contact = {contact!r}: expected 'auto', 'h' or 'off'")
     if dt_fraction:
-        probe = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift)
+        probe = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift, None, extra)
         limit = warpnet.critical_time_step(probe.build("cpu")[0], exact=True)
         over["integrator"]["substeps"] = math.ceil(1.0 / (base.run["fps"] * dt_fraction * limit))
-    sc = base.with_overrides(over)
+    sc = base.with_overrides({**over, **(extra or {})})
     if net is not None:
         sc.cloth = lambda: copy.deepcopy(net)  # the scene's builder, with this network instead of its grid
     return sc
@@ -173,6 +175,7 @@ def run_case(
     smoothing: float | str | None = None,
     shift: tuple[float, float] = (0.0, 0.0),
     dt_fraction: float | None = None,
+    extra: dict | None = None,
 ) -> dict:
     """Drape one case for the scene's ``duration``, then ``settle`` s more with the air damping raised to
     ``settle_damping`` [1/s] (the statics do not depend on a viscous damping); DC, folds and kinetic energy every
@@ -180,7 +183,7 @@ def run_case(
     import warpnet
     from warpnet.core.sim import Simulator
 
-    sc = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift, dt_fraction)
+    sc = drape_scene(kind, n, contact, duration, warp_angle, smoothing, shift, dt_fraction, extra)
     model, solver, sim = sc.build(device)
     tris = warpnet.cloth.mesh.triangles(model.faces, model.node_count)
     mass = model.node_mass_np.astype(np.float64)
@@ -190,6 +193,7 @@ def run_case(
     out["warp_angle"] = warp_angle
     out["shift"] = [float(shift[0]), float(shift[1])]
     out["dt_fraction"] = dt_fraction
+    out["overrides"] = dict(extra or {})
     membrane = [t for t in model.terms if type(t).__name__ == "Membrane"]
     out["smoothing"] = membrane[0].smoothing if membrane else None
     term = [t for t in solver.force_terms if type(t).__name__ == "SelfContact"]
@@ -247,6 +251,7 @@ def main(argv=None) -> int:
         "--shift", type=float, nargs=2, default=[0.0, 0.0], metavar=("DX", "DY"), help="[mm] the drop off the axis"
     )
     ap.add_argument("--dt-fraction", type=float, default=None, help="substep = this x the exact explicit limit")
+    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=JSON", help="scene overrides (colliders.0.friction=0)")
     ap.add_argument("--device", default=None)
     ap.add_argument("--jobs", type=int, default=1, help="cases run as this many processes at once")
     ap.add_argument("--json", required=True, help="results file (one JSON object per case, a list)")
@@ -254,6 +259,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-warmup", action="store_true", help="the kernels are in Warp's cache already")
     ap.add_argument("--hard-deadline", type=float, default=0.0, help="[s]: running cases are stopped after it")
     args = ap.parse_args(argv)
+    extra = {k: json.loads(v) for k, _, v in (item.partition("=") for item in args.set)}
     cases = [(k, n, c) for n in args.n for c in args.contact for k in args.cases]
     results, t_start = [], time.perf_counter()
     if args.jobs <= 1:
@@ -276,6 +282,7 @@ def main(argv=None) -> int:
                 args.smoothing,
                 (1e-3 * args.shift[0], 1e-3 * args.shift[1]),
                 args.dt_fraction,
+                extra,
             )
             results.append(r)
             print(json.dumps(results[-1]), flush=True)
@@ -298,12 +305,14 @@ def main(argv=None) -> int:
             if args.deadline and time.perf_counter() - t_start > args.deadline:
                 print(f"deadline: skipped {k} n={n} contact={c}", flush=True)
                 continue
-            part = tmpdir / f"{k}_{n}_{c}_{args.shift[0]:g}_{args.shift[1]:g}_{args.dt_fraction}.json"
+            tag = "_".join(args.set).replace("/", "-")
+            part = tmpdir / f"{k}_{n}_{c}_{args.shift[0]:g}_{args.shift[1]:g}_{args.dt_fraction}_{tag}.json"
             cmd = [sys.executable, __file__, "--n", str(n), "--cases", k, "--contact", c, "--json", str(part)]
             cmd += ["--duration", str(args.duration), "--every", str(args.every), "--settle", str(args.settle)]
             cmd += ["--settle-damping", str(args.settle_damping), "--warp-angle", str(args.warp_angle)]
             cmd += ["--shift", *map(str, args.shift)]
             cmd += ["--dt-fraction", str(args.dt_fraction)] if args.dt_fraction else []
+            cmd += ["--set", *args.set] if args.set else []
             cmd += ["--device", args.device] if args.device else []
             cmd += ["--smoothing", str(args.smoothing)] if args.smoothing is not None else []
             running.append((subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log), part))
