@@ -61,8 +61,9 @@ DRAPE_FINDINGS = (
     "-1.7 % to +8.6 % (4 of 5 within 5 %; irregular-1 at +8.6 %). The bias is not the self-contact: with it off "
     "(`--contact off`, n = 32, the same four drops; docs/data/drape_off/) the sheets settle lower (the grid's mean "
     "DC 0.0696) and irregular-7's mean still lies +7.0 % above the grid's (spreads 6.4 % and 17.1 %). Nor is it the "
-    "plate: on a free square a bend of 10 nodes per wavelength has the continuum's energy within 3 % on the grid "
-    "and on an irregular mesh alike (tests/test_sheet.py), and quadratic shapes are exact on any mesh."
+    "plate: on a free square a bend of 10 nodes per wavelength, along x or at 45 degrees, takes 0.94-0.97 of the "
+    "continuum's energy on the grid and on an irregular mesh, the two within 3 % of each other and the irregular "
+    "one the softer (tests/test_sheet.py), and quadratic shapes are exact on any mesh."
 )
 
 

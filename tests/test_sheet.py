@@ -126,6 +126,38 @@ def test_sinusoidal_bend_energy_on_an_irregular_mesh_with_free_edges(axis):
         assert rows.max() < 5 * np.median(rows), kind  # no spot far stiffer than the plate
 
 
+@pytest.mark.parametrize("angle", [0.0, 45.0])
+def test_bend_energy_at_ten_nodes_per_wavelength_is_mesh_independent(angle):
+    """w = A sin(k u), u along ``angle``, wavelength 10 h, over a free 0.2 m square of 41 x 41 nodes: the plate
+    energy against the continuum's D/2 sum (w_uu)^2 dA (quadrature on the square); the grid and an irregular mesh
+    both within 6 % below it (0.967-0.969 and 0.944-0.962 measured) and within 3 % of each other."""
+    a, n, D = 0.2, 41, 2e-5
+    h = a / (n - 1)
+    k = 2 * np.pi / (10 * h)
+    amp = 1e-4 * 10 * h
+    t = np.radians(angle)
+    g = np.linspace(-a / 2, a / 2, 801)
+    gx, gy = np.meshgrid(g, g)
+    exact = (
+        0.5 * D * np.trapezoid(np.trapezoid((amp * k * k * np.sin(k * (gx * np.cos(t) + gy * np.sin(t)))) ** 2, g), g)
+    )
+    pts = ref.strip_points(a, a, 0.0, h, "irregular", seed=3)
+    ratios = {}
+    for kind, (x, tri) in (
+        ("grid", _grid_arrays(n, a)),
+        ("irregular", ref.delaunay(np.unique(np.round(pts, 12), axis=0))),
+    ):
+        x = np.asarray(x, dtype=float).copy()
+        x[:, :2] -= a / 2
+        x[:, 2] = 0.0
+        plate = warpnet.PlateBending(x, tri, (D, 0.0, D, 0.5 * D), (1.0, 0.0, 0.0))
+        xb = x.copy()
+        xb[:, 2] = amp * np.sin(k * (x[:, 0] * np.cos(t) + x[:, 1] * np.sin(t)))
+        ratios[kind] = plate.energy_np(xb) / exact
+    assert all(0.94 < r < 1.0 for r in ratios.values()), ratios
+    assert abs(ratios["irregular"] / ratios["grid"] - 1) < 0.03, ratios
+
+
 def _grid_arrays(n, a):
     net = warpnet.cloth_grid(n, n, (a, a))
     return net.positions, warpnet.cloth.mesh.triangles(net.faces, net.node_count)
