@@ -21,9 +21,9 @@ from .schema import SceneError, _merge, parse_tables, tomllib
 SCENE_DIR = Path(__file__).parent
 """Folder of the built-in scene files."""
 
-EXACT_CHECK_NODES = 20_000
-"""Networks up to this size get the exact stability limit when the asked dt exceeds the bound by at most 2x
-(seconds to a minute or two to compute); larger ones are held to the bound."""
+EXACT_CHECK_NODES = 10_000
+"""Networks up to this size get the exact stability limit when the asked dt exceeds the bound by at most 2x (about
+5 ms a node on one CPU core: 4 s at 32 x 32, 48 s at 96 x 96); larger ones are held to the bound."""
 
 
 @dataclass
