@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.checks import polygons
+from ..core.checks import as_float_array, polygons
 
 __all__ = ["SourceMesh", "open_stage", "read_animated_mesh", "read_mesh_prims", "read_points", "read_xform_track"]
 
@@ -114,16 +114,6 @@ def _to_world(stage, prim, t) -> np.ndarray:
     return m @ np.diag([*([UsdGeom.GetStageMetersPerUnit(stage)] * 3), 1.0])
 
 
-def _finite_points(label: str, prim, pts, at: str = "") -> np.ndarray:
-    """``pts`` as (n, 3) float64, or a ``ValueError`` naming the first point that is not finite, with the file's
-    value (checked before the transform, which would smear one inf over the point's other coordinates)."""
-    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
-    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
-    if len(bad):
-        raise ValueError(f"{label}: mesh {prim.GetPath()}{at}: points[{bad[0]}] is not finite: {pts[bad[0]].tolist()}")
-    return pts
-
-
 def _apply(m: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return pts @ m[:3, :3] + m[3, :3]
 
@@ -166,7 +156,8 @@ def read_mesh_prims(path: str | os.PathLike, prim_paths=None) -> tuple[list[Sour
         )
         if pts is None or counts is None or idx is None:
             raise ValueError(f"{label}: mesh {prim.GetPath()} lacks points, faceVertexCounts or faceVertexIndices")
-        pts = _finite_points(label, prim, pts)
+        # checked before the transform, which would smear one inf over the point's other coordinates
+        pts = as_float_array(f"{label}: mesh {prim.GetPath()}: points", np.reshape(pts, (-1, 3)), (-1, 3))
         counts, idx = polygons(f"{label}: mesh {prim.GetPath()}", counts, idx, len(pts))
         m = _to_world(stage, prim, t)
         normals = (
@@ -295,7 +286,8 @@ def read_animated_mesh(path: str | os.PathLike, prim_path: str | None = None):
         if pts is None:
             raise ValueError(f"{label}: mesh {prim.GetPath()} has no points")
         at = "" if tc == px.Usd.TimeCode.Default() else f" at time code {float(tc):g}"
-        frames.append(_apply(_to_world(stage, prim, tc), _finite_points(label, prim, pts, at)))
+        pts = as_float_array(f"{label}: mesh {prim.GetPath()}{at}: points", np.reshape(pts, (-1, 3)), (-1, 3))
+        frames.append(_apply(_to_world(stage, prim, tc), pts))
     if len({len(f) for f in frames}) != 1:
         raise ValueError(f"{label}: mesh {prim.GetPath()}: the point count changes over time (not supported)")
     start, tcps = time_origin(stage)
