@@ -33,7 +33,15 @@ def critical_time_step(model, *, exact: bool = False) -> float:
     (float64) and its largest eigenvalue found by Lanczos (``scipy.sparse.linalg.eigsh``) above
     ``DENSE_BELOW`` unknowns: about 30 s for a 64 x 64 sheet on one CPU core. On the built-in drape's sheet the
     exact limit is 1.3 times the bound.
+
+    A model with no free node, or with no edge, elbow or sheet term, has no limit: ``inf`` (nothing that moves is
+    held by a stiffness). ``exact`` must be a bool.
     """
+    if not isinstance(exact, (bool, np.bool_)):
+        raise ValueError(f"critical_time_step: exact = {exact!r}: expected True or False")
+    moving = (~model.fixed & (model.node_mass_np > 0)).any()
+    if not moving or not (len(model.edges) or model.elbow_count or model.terms):
+        return float("inf")
     if exact:
         return _exact_limit(model)
     x, e = model.initial_positions, model.edges
