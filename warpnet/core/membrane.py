@@ -32,6 +32,7 @@ from .membrane_nodal import (
     launch_node_sums,
     smoothed_stress,
 )
+from .membrane_tangent import membrane_tangent, membrane_tangent_diagonal
 from .sheet_term import (
     SheetArgs,
     SheetTerm,
@@ -280,3 +281,13 @@ class Membrane(SheetTerm):
         launch_node_sums(self, model, args)
         inputs = [self.arrays, self.nodal, args]
         wp.launch(_membrane_forces_smoothed, dim=self.count, inputs=inputs, device=model.device)
+
+    def tangent(self, model, state, direction: wp.array, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += stiffness K d + damping beta K_mat d (:mod:`warpnet.core.membrane_tangent`)."""
+        if self.count:
+            membrane_tangent(self, model, state, direction, out, stiffness, damping)
+
+    def tangent_diagonal(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += the diagonal of stiffness K + damping beta K_mat."""
+        if self.count:
+            membrane_tangent_diagonal(self, model, state, out, stiffness, damping)

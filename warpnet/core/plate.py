@@ -239,6 +239,20 @@ class PlateBending(SheetTerm):
         a.rest_curvature = wp.array(self.rest_curvature, dtype=wp.vec3, device=dev)
         a.damping = self.damping
 
+    def tangent(self, model, state, direction: wp.array, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += (stiffness + damping beta) K d, K the Gauss-Newton tangent (:mod:`warpnet.core.plate_tangent`)."""
+        if self.count:
+            from .plate_tangent import plate_tangent
+
+            plate_tangent(self, model, state, direction, out, stiffness, damping)
+
+    def tangent_diagonal(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += the diagonal of (stiffness + damping beta) K."""
+        if self.count:
+            from .plate_tangent import plate_tangent_diagonal
+
+            plate_tangent_diagonal(self, model, state, out, stiffness, damping)
+
 
 def _scatter(idx: np.ndarray, val: np.ndarray, size: int) -> np.ndarray:
     """sum of the rows of ``val`` (..., 3) into (size, 3) at ``idx`` (...)."""

@@ -1,0 +1,141 @@
+"""The membrane's tangent stiffness for implicit steps (warpnet.core.membrane; docs/cloth_model.md).
+
+The membrane energy sum_T A_T/2 E . C E has, for a direction d of the nodes (dF = [d_1 - d_0, d_2 - d_0] Dm^-1),
+the second variation A_T (dE . C dE + S : dF^T dF), dE = sym(F^T dF), S the stress. Its first (material) part is
+positive semi-definite; the second (geometric) part is kept with S projected on its non-negative eigenvalues, so
+that the product is that of a symmetric positive semi-definite K (a compressed triangle adds no geometric
+stiffness, which the exact tangent would make negative). With node smoothing the material part uses the smoothed
+yarn stress of dE, exactly as the force does for the strain (warpnet.core.membrane_nodal).
+
+``stiffness`` K d + ``damping`` beta K_mat d is added to the output: K_mat the material part, beta the term's
+stiffness-proportional damping time, so that an implicit step treats the damping stress beta C dE/dt implicitly.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .membrane_nodal import NodalArrays, _strain_to_nodes, columns, smoothed_stress
+from .sheet_term import SheetArgs, voigt
+
+
+@wp.func
+def nonnegative_part(s: wp.vec3):
+    """The symmetric 2 x 2 tensor [[s0, s2], [s2, s1]] with its negative eigenvalues set to zero (Voigt)."""
+    m = 0.5 * (s[0] + s[1])
+    r = wp.sqrt(0.25 * (s[0] - s[1]) * (s[0] - s[1]) + s[2] * s[2])
+    hi = m + r
+    lo = m - r
+    out = s
+    if hi <= 0.0:
+        out = wp.vec3(0.0)
+    elif lo < 0.0:
+        w = hi / (hi - lo)  # hi P, P = (S - lo I) / (hi - lo) the projector on the upper eigenvector
+        out = wp.vec3(w * (s[0] - lo), w * (s[1] - lo), w * s[2])
+    return out
+
+
+@wp.kernel
+def _membrane_tangent(
+    # Model:
+    tri: wp.array(dtype=wp.vec3i),
+    dm_inv: wp.array(dtype=wp.mat22),
+    area: wp.array(dtype=float),
+    law: wp.array(dtype=wp.vec4),
+    beta: float,
+    smoothed: int,
+    nodal: NodalArrays,
+    # In:
+    positions: wp.array(dtype=wp.vec3),
+    direction: wp.array(dtype=wp.vec3),
+    stiffness: float,
+    damping: float,
+    # Out:
+    out: wp.array(dtype=wp.vec3),
+):
+    t = wp.tid()
+    tn = tri[t]
+    di = dm_inv[t]
+    f1, f2 = columns(positions, tn, di)
+    g1, g2 = columns(direction, tn, di)  # dF
+    c = law[t]
+    sigma = voigt(c, wp.vec3(0.5 * (wp.dot(f1, f1) - 1.0), 0.5 * (wp.dot(f2, f2) - 1.0), wp.dot(f1, f2)))
+    dsig = voigt(c, wp.vec3(wp.dot(f1, g1), wp.dot(f2, g2), wp.dot(f1, g2) + wp.dot(f2, g1)))  # C dE
+    if smoothed != 0:
+        sigma, dsig = smoothed_stress(nodal, tn, sigma, dsig)
+    geo = stiffness * nonnegative_part(sigma)
+    mat = (stiffness + damping * beta) * dsig
+    p1 = geo[0] * g1 + geo[2] * g2 + mat[0] * f1 + mat[2] * f2  # dP = dF S+ + F dS
+    p2 = geo[2] * g1 + geo[1] * g2 + mat[2] * f1 + mat[1] * f2
+    a = area[t]
+    h1 = a * (p1 * di[0, 0] + p2 * di[0, 1])  # A dP Dm^-T on nodes 1 and 2
+    h2 = a * (p1 * di[1, 0] + p2 * di[1, 1])
+    wp.atomic_add(out, tn[1], h1)
+    wp.atomic_add(out, tn[2], h2)
+    wp.atomic_sub(out, tn[0], h1 + h2)
+
+
+@wp.kernel
+def _membrane_tangent_diagonal(
+    # Model:
+    tri: wp.array(dtype=wp.vec3i),
+    dm_inv: wp.array(dtype=wp.mat22),
+    area: wp.array(dtype=float),
+    law: wp.array(dtype=wp.vec4),
+    beta: float,
+    # In:
+    positions: wp.array(dtype=wp.vec3),
+    stiffness: float,
+    damping: float,
+    # Out:
+    out: wp.array(dtype=wp.vec3),
+):
+    """The diagonal with each triangle's own law (the smoothing left out: a preconditioner needs no more)."""
+    t = wp.tid()
+    tn = tri[t]
+    di = dm_inv[t]
+    f1, f2 = columns(positions, tn, di)
+    c = law[t]
+    sigma = nonnegative_part(
+        voigt(c, wp.vec3(0.5 * (wp.dot(f1, f1) - 1.0), 0.5 * (wp.dot(f2, f2) - 1.0), wp.dot(f1, f2)))
+    )
+    a = area[t]
+    km = a * (stiffness + damping * beta)
+    for node in range(3):
+        # dF_j / dx_node = G_j (a scalar times the identity)
+        ga = -wp.vec2(di[0, 0] + di[1, 0], di[0, 1] + di[1, 1])
+        if node == 1:
+            ga = wp.vec2(di[0, 0], di[0, 1])
+        elif node == 2:
+            ga = wp.vec2(di[1, 0], di[1, 1])
+        geo = a * stiffness * (ga[0] * ga[0] * sigma[0] + ga[1] * ga[1] * sigma[1] + 2.0 * ga[0] * ga[1] * sigma[2])
+        d = wp.vec3(0.0)
+        for i in range(3):
+            de = wp.vec3(ga[0] * f1[i], ga[1] * f2[i], ga[0] * f2[i] + ga[1] * f1[i])  # dE for a unit x_i
+            d[i] = km * wp.dot(de, voigt(c, de)) + geo
+        wp.atomic_add(out, tn[node], d)
+
+
+def membrane_tangent(term, model, state, direction: wp.array, out: wp.array, stiffness: float, damping: float):
+    """out += stiffness K d + damping beta K_mat d of the membrane ``term`` at ``state``'s positions."""
+    a = term.arrays
+    smoothed = term.nodes is not None
+    nodal = term.nodal if smoothed else None
+    if smoothed:
+        # node sums of (E, dE): the node-strain pass with d in place of the velocities and its rate switched on
+        args = SheetArgs()
+        args.positions, args.velocities, args.out, args.forces = state.positions, direction, None, None
+        args.write_forces = 1
+        term.nodal.node_sum.zero_()
+        inputs = [a.tri, a.dm_inv, a.area, 1.0, args, term.nodal]
+        wp.launch(_strain_to_nodes, dim=term.count, inputs=inputs, device=model.device)
+    inputs = [a.tri, a.dm_inv, a.area, a.stiffness, a.damping, int(smoothed), nodal, state.positions, direction]
+    inputs += [float(stiffness), float(damping)]
+    wp.launch(_membrane_tangent, dim=term.count, inputs=inputs, outputs=[out], device=model.device)
+
+
+def membrane_tangent_diagonal(term, model, state, out: wp.array, stiffness: float, damping: float):
+    """out += the diagonal of stiffness K + damping beta K_mat (per node and component)."""
+    a = term.arrays
+    inputs = [a.tri, a.dm_inv, a.area, a.stiffness, a.damping, state.positions, float(stiffness), float(damping)]
+    wp.launch(_membrane_tangent_diagonal, dim=term.count, inputs=inputs, outputs=[out], device=model.device)
