@@ -6,7 +6,9 @@ A scene file (SI units throughout; every table but [network] and [material] is o
                   Y-up USD stage)
     [network]     builder = "grid": nx, ny (nodes), size = [w, h] [m], origin [m], orientation ("xy" | "xz" |
                   "yz" | 3x3 rows), shear; or mesh = "file.obj|.ply|.stl|.usd" (relative to the scene file),
-                  prim (a USD prim path or a list of them), weld, scale, translate [m]
+                  prim (a USD prim path or a list of them), weld, scale, translate [m]; rotate (a grid:
+                  [rx, ry, rz] Euler angles [deg] about x, then y, then z, or {axis = [x, y, z], angle [deg]}),
+                  about the world origin, after origin and orientation
     [material]    areal_density [kg/m^2], stretch_stiffness [N/m], bending_stiffness [N m], or young_modulus
                   [Pa] + thickness [m] (+ density [kg/m^3] instead of areal_density); poisson; stretch_warp,
                   stretch_weft, shear_stiffness [N/m], bending_warp, bending_weft [N m], stretch_damping,
@@ -29,8 +31,10 @@ A scene file (SI units throughout; every table but [network] and [material] is o
     [integrator]  substeps per frame or dt [s] (dt = 1 / (fps substeps) exactly) or dt = "auto" (safety x the
                   explicit limit, safety = 0.5 by default), damping [1/s], device
     [run]         duration [s], fps [1/s]
-    [output]      usd (file name in the output folder), mesh, edges, points, color_by ("tension" | "speed" |
-                  "moment" | "none"), color_range = [lo, hi] (default: the whole run's 99th percentile),
+    [output]      usd (file name in the output folder), mesh, edges, points, color_by ("auto": "stress" for a
+                  sheet cloth, "tension" otherwise | "tension" | "stress" | "moment" | "speed" | "none"),
+                  color_range = [lo, hi] (default: the whole run's 99th percentile), velocities ("central" |
+                  "backward" | "state"), start_frame (time code of frame 0; default: the source's start, else 0),
                   material (a UsdPreviewSurface on displayColor), colliders (write them into the usd),
                   override = "x.over.usda" (a USD mesh network: also an override layer of the source prims)
 
@@ -106,6 +110,7 @@ _NETWORK = {
     "weld": ("b", True),
     "scale": ("+", 1.0),
     "translate": ("v3", (0.0, 0.0, 0.0)),
+    "rotate": ("any", None),
 }
 _GRID_ONLY, _MESH_ONLY = ("nx", "ny", "size", "origin", "orientation", "shear"), ("prim", "weld", "scale", "translate")
 _SHEET = {  # the orthotropic sheet's own keys (membrane and plate), by kind
@@ -157,7 +162,9 @@ _OUTPUT = {
     "mesh": ("b", True),
     "edges": ("b", False),
     "points": ("b", False),
-    "color_by": (("tension", "speed", "moment", "none"), "tension"),
+    "color_by": (("auto", "tension", "stress", "moment", "speed", "none"), "auto"),
+    "velocities": (("central", "backward", "state"), "central"),
+    "start_frame": ("f", None),
     "color_range": ("any", None),
     "material": ("b", False),
     "colliders": ("b", True),
@@ -300,6 +307,8 @@ def _network(t: _Table) -> dict:
             isinstance(prim, str) or (isinstance(prim, list) and prim and all(isinstance(p, str) for p in prim))
         ):
             raise t.error("prim", "expected a USD prim path or a non-empty list of them")
+        if t["rotate"] is not None:
+            raise t.error("rotate", "only for a grid network for now; rotate a mesh with a USD layout layer")
         return dict(builder="mesh", **{k: t[k] for k in ("mesh", *_MESH_ONLY)})
     ori = t["orientation"]
     if not (ori in ("xy", "xz", "yz") or (isinstance(ori, list) and np.shape(ori) == (3, 3))):
@@ -308,7 +317,41 @@ def _network(t: _Table) -> dict:
         grid(2, 2, orientation=ori)
     except ValueError as exc:
         raise t.error("orientation", str(exc)) from None
-    return dict(builder="grid", **{k: t[k] for k in _GRID_ONLY})
+    out = dict(builder="grid", rotation=_rotation(t), **{k: t[k] for k in _GRID_ONLY})
+    if out["rotation"] is not None:  # folded into the grid's frame and origin: p -> R p
+        from ..cloth.network import _frame
+
+        rot = out["rotation"]
+        out["orientation"] = (_frame(ori) @ rot.T).tolist()
+        out["origin"] = tuple(float(c) for c in rot @ np.asarray(out["origin"]))
+    return out
+
+
+def _rotation(t: _Table) -> np.ndarray | None:
+    """[network].rotate as a (3, 3) rotation matrix R (p -> R p), or None; Euler angles rotate about x, then y,
+    then z (R = Rz Ry Rx)."""
+    spec = t["rotate"]
+    if spec is None:
+        return None
+    if isinstance(spec, dict):
+        axis = _Table(t.where, "[network].rotate", spec, {"axis": ("v3", _REQUIRED), "angle": ("f", _REQUIRED)})
+        a = np.asarray(axis["axis"])
+        if not np.linalg.norm(a) > 0:
+            raise t.error("rotate", "axis must be a non-zero vector")
+        k = a / np.linalg.norm(a)
+        c, s = math.cos(math.radians(axis["angle"])), math.sin(math.radians(axis["angle"]))
+        cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        return c * np.eye(3) + s * cross + (1.0 - c) * np.outer(k, k)
+    if not (isinstance(spec, list) and len(spec) == 3 and all(_real(v) for v in spec)):
+        raise t.error("rotate", "expected [rx, ry, rz] Euler angles [deg] or {axis = [x, y, z], angle = deg}")
+    out = np.eye(3)
+    for i, deg in enumerate(spec):
+        c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        r = np.eye(3)
+        r[j, j], r[j, k], r[k, j], r[k, k] = c, -s, s, c
+        out = r @ out
+    return out
 
 
 def _material(t: _Table) -> ClothMaterial:
