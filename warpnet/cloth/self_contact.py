@@ -105,6 +105,14 @@ def _visit(
             wj = node_inv_mass[j]
             if mode == 0:
                 sa = sa + _pair_force(d, dist_sq, v - velocities[j], w + wj, param[0], param[1], param[2])
+            elif mode == 2:
+                # the tangent of an active pair: (k_s + c_s / sqrt(w_i + w_j)) n n^T (d_i - d_j), ``velocities``
+                # holding the direction d (the part of -df/dx across n, negative, is left out: SelfContact.tangent)
+                n = d / wp.sqrt(dist_sq)
+                coef = param[1]
+                if w + wj > 0.0:
+                    coef += param[2] / wp.sqrt(w + wj)
+                sa = sa + (coef * wp.dot(v - velocities[j], n)) * n
             else:
                 ax, av = _pair_separation(d, dist_sq, v - velocities[j], w / (w + wj), param[0])
                 sa = sa + ax
@@ -130,7 +138,8 @@ def _pair_pass(
     dv: wp.array(dtype=wp.vec3),
 ):
     """mode 0: forces += the repulsion of each node's pairs within reach = h; mode 1: (dx, dv) = each node's share
-    of the separation of its pairs closer than reach = the minimum distance (Jacobi average, pinned nodes none)."""
+    of the separation of its pairs closer than reach = the minimum distance (Jacobi average, pinned nodes none);
+    mode 2: forces += the tangent product of the pairs within h (``velocities`` the direction)."""
     i = wp.tid()
     w = node_inv_mass[i]
     if mode == 1:
@@ -169,7 +178,7 @@ def _pair_pass(
             sa, sb, count = _visit(
                 mode, i, j, 1, search, x, v, w, reach_sq, positions, velocities, node_inv_mass, param, sa, sb, count
             )
-    if mode == 0:
+    if mode != 1:
         wp.atomic_add(forces, i, sa)
     elif count > 0.0:
         # Jacobi: every node moves at once, so each takes the average of its pair corrections (never overshoots)
@@ -321,18 +330,24 @@ class SelfContact:
         self.neighbor_list.update(positions)
         return self.neighbor_list.search
 
-    def _pass(self, model: Model, state: State, mode: int, reach: float, param, forces: wp.array) -> None:
+    def _pass(
+        self, model: Model, state: State, mode: int, reach: float, param, forces: wp.array, velocities=None
+    ) -> None:
+        if mode == 2:  # the pairs of the last force pass, at the same positions
+            search = self._grid_search if self.neighbor_list is None else self.neighbor_list.search
+        else:
+            search = self._search(state.positions)
         wp.launch(
             _pair_pass,
             dim=model.node_count,
             inputs=[
-                self._search(state.positions),
+                search,
                 model.node_inv_mass,
                 mode,
                 reach,
                 wp.vec3(*param),
                 state.positions,
-                state.velocities,
+                state.velocities if velocities is None else velocities,
             ],
             outputs=[forces, self._dx, self._dv],
             device=model.device,
@@ -343,6 +358,18 @@ class SelfContact:
         if model.node_count:
             params = (self.thickness, self.stiffness, self.damping_ratio)
             self._pass(model, state, 0, self.thickness, params, forces)
+
+    def tangent(self, model: Model, state: State, direction: wp.array, out: wp.array, stiffness: float, damping: float):
+        """out += (stiffness K + damping C) d for the pairs within h at ``state``'s positions, as the last force
+        pass found them: K = k n n^T and C = c n n^T per pair (the implicit step's product; the geometric part
+        -k (h - d)/d (I - n n^T), negative, is left out so that the product stays positive semi-definite)."""
+        if model.node_count:
+            params = (
+                self.thickness,
+                stiffness * self.stiffness,
+                damping * 2.0 * self.damping_ratio * math.sqrt(self.stiffness),
+            )
+            self._pass(model, state, 2, self.thickness, params, out, velocities=direction)
 
     def correct(self, model: Model, state_in: State, state_out: State, dt: float) -> None:
         """Post-step: move non-excluded pairs closer than ``min_distance`` apart (by inverse mass) and remove

@@ -120,7 +120,7 @@ def membrane_tangent(term, model, state, direction: wp.array, out: wp.array, sti
     """out += stiffness K d + damping beta K_mat d of the membrane ``term`` at ``state``'s positions."""
     a = term.arrays
     smoothed = term.nodes is not None
-    nodal = term.nodal if smoothed else None
+    nodal = term.nodal if smoothed else NodalArrays()  # an empty struct: not read without smoothing
     if smoothed:
         # node sums of (E, dE): the node-strain pass with d in place of the velocities and its rate switched on
         args = SheetArgs()

@@ -46,7 +46,7 @@ def _plate_tangent(
     for k in range(first, last):
         ds += coef[k] * wp.dot(n, direction[node[k]] - d0)
     dm = (scale * term.area[t]) * voigt(term.rigidity[t], ds)
-    total = float(0.0)
+    total = float(0.0)  # noqa: UP018 (a dynamic variable for Warp: it changes in the loop)
     for k in range(first, last):
         g = wp.dot(dm, coef[k])
         wp.atomic_add(out, node[k], g * n)

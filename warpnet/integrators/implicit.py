@@ -1,0 +1,193 @@
+"""Backward (implicit) Euler for every term of a network: large steps on stiff cloth.
+
+One step of length h from (X_n, V_n) solves eq. (43) at the end of the step, with eq. (42) X_{n+1} = X_n + h V_{n+1}:
+
+    m (V_{n+1} - V_n) = h (F(X_n + h V_{n+1}, V_{n+1}) + m g - alpha m V_{n+1})
+
+by Newton's method on V_{n+1}, from V^0 = V_n (``newton_iterations`` steps; one is the linearly implicit step of
+Baraff and Witkin 1998 taken about the inertial prediction X_n + h V_n). Each Newton step solves
+
+    (m (1 + alpha h) + h D + h^2 K) dV = m (V_n - V^k) + h (F(X^k, V^k) + m g - alpha m V^k),  X^k = X_n + h V^k,
+
+K the tangent stiffness of every term at X^k (symmetric positive semi-definite: :mod:`warpnet.core.term`,
+:mod:`warpnet.core.network_tangent`), D the matrix of the terms' stiffness-proportional damping, matrix-free by
+Jacobi-preconditioned conjugate gradients (``warp.optim.linear.cg``): a product is one launch per term, one thread
+per element with atomic adds, as for the forces. Pinned and driven nodes (1/m = 0) are not unknowns; drivers and
+post-step terms (colliders) act after the step as they do after an explicit one, and force terms (wind,
+self-contact) are evaluated at each iterate, so they are explicit within the Newton step unless they give a
+``tangent`` (see :class:`ImplicitEulerSolver`).
+
+Backward Euler is unconditionally stable for the linearised system and damps what it cannot resolve (a mode of
+frequency omega loses a fraction ~ (omega h)^2 / 2 of its amplitude per step); a settled drape is an exact fixed
+point whatever the CG tolerance, since there the residual is zero. docs/integrators.md gives the measurements.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import warp as wp
+import warp.optim.linear as wla
+
+from ..core.checks import count, positive
+from ..core.implicit_tm_kernels import _count_iterations
+from ..core.model import Model, State
+from ..core.network_tangent import network_tangent, network_tangent_diagonal
+from ..core.solver import SemiImplicitSolver
+from .implicit_kernels import (
+    _apply_operator,
+    _finish,
+    _finish_diagonal,
+    _mask,
+    _precondition,
+    _predict,
+    _residual,
+    _start,
+    _update,
+)
+
+
+class ImplicitEulerSolver(SemiImplicitSolver):
+    """Backward Euler (module docstring) with the interface of :class:`~warpnet.SemiImplicitSolver`: ``step``,
+    ``advance``, ``refresh``, ``graph_capturable``; usable as ``Simulator(model, dt=..., solver=...)``.
+
+    Args:
+        model: the network.
+        force_terms: :class:`~warpnet.ForceTerm` objects, evaluated at every Newton iterate; one that has a
+            ``tangent(model, state, direction, out, stiffness, damping)`` method (the product K d of its stiffness,
+            as the internal terms of :mod:`warpnet.core.term`) joins the implicit system.
+        post_step: :class:`~warpnet.PostStepTerm` objects (colliders), run after the step.
+        newton_iterations: Newton steps per step (1: linearly implicit).
+        tol: relative residual of each CG solve.
+        maxiter: most CG iterations per solve.
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        *,
+        force_terms=(),
+        post_step=(),
+        newton_iterations: int = 1,
+        tol: float = 1e-3,
+        maxiter: int = 200,
+    ):
+        super().__init__(model, force_terms=force_terms, post_step=post_step, accumulate="scatter")
+        self._reset_forces = False  # the force buffer is filled afresh at every iterate
+        self.newton_iterations = count("newton_iterations", newton_iterations, minimum=1, maximum=100)
+        self.tol = positive("tol", tol)
+        if self.tol >= 1.0:
+            raise ValueError(f"tol = {tol!r}: a relative CG residual must be < 1")
+        self.maxiter = count("maxiter", maxiter, minimum=1, maximum=100_000)
+        dev = model.device
+        n = model.node_count
+        vec = lambda: wp.zeros(n, dtype=wp.vec3, device=dev)  # noqa: E731
+        self._velocity, self._rhs, self._dv, self._stiff_x, self._masked, self._inv_diag = (vec() for _ in range(6))
+        self._trial = model.state()
+        """The Newton iterate (X^k, V^k) as a State, its T, M and term states scratch."""
+        self._trial.velocities = self._velocity
+        self._dt = 0.0
+        self._stats = wp.zeros(4, dtype=int, device=dev)
+        self._tangent_terms = [t for t in self.force_terms if callable(getattr(t, "tangent", None))]
+        op = wla.LinearOperator((n, n), wp.vec3, dev, self._matvec)
+        pre = wla.LinearOperator((n, n), wp.vec3, dev, self._precondition)
+        cg = functools.partial(
+            wla.cg, op, self._rhs, self._dv, tol=self.tol, atol=0.0, maxiter=self.maxiter, M=pre, run=False
+        )
+        # check_every=0 keeps the solve on the device and capturable (conditional graph nodes on CUDA); outside a
+        # capture on CUDA the host-checked variant stops as soon as it converges
+        self._cg_device = cg(check_every=0, use_graph=dev.is_cuda)
+        self._cg_host = cg(check_every=10, use_graph=False) if dev.is_cuda else None
+        if dev.is_cuda and wp.is_conditional_graph_supported():
+            self._cg_device()  # loads the loop-condition kernel before any capture
+
+    # -- statistics --------------------------------------------------------------------------------------------
+    def cg_stats(self) -> dict:
+        """CG work so far: solves, mean and largest iteration count, solves that stopped at ``maxiter``."""
+        s = self._stats.numpy()
+        solves = int(s[0])
+        return {
+            "solves": solves,
+            "iterations_mean": float(s[1]) / max(solves, 1),
+            "iterations_max": int(s[2]),
+            "unconverged": int(s[3]),
+        }
+
+    # -- the step ------------------------------------------------------------------------------------------------
+    def advance(self, state_in: State, state_out: State, dt: float) -> None:
+        """X, V and time of ``state_out`` one step of ``dt`` [s] after ``state_in`` (T, M left: see
+        :meth:`refresh`)."""
+        model = self.model
+        model.check_substep(state_in, state_out, dt)
+        dev, n, nodes = model.device, model.node_count, model.node_params
+        self._dt = h = float(dt)
+        trial = self._trial
+        trial.tension_offset, trial.moment_offset = state_in.tension_offset, state_in.moment_offset
+        wp.launch(_start, dim=n, inputs=[nodes, state_in.arrays], outputs=[self._velocity], device=dev)
+        for _ in range(self.newton_iterations):
+            wp.launch(
+                _predict, dim=n, inputs=[state_in.arrays, self._velocity, h], outputs=[trial.positions], device=dev
+            )
+            self.internal_forces(trial, self.forces)
+            for term in self.force_terms:
+                term(model, trial, self.forces)
+            inputs = [nodes, state_in.arrays, self._velocity, self.forces, h]
+            wp.launch(_residual, dim=n, inputs=inputs, outputs=[self._rhs, self._dv], device=dev)
+            self._diagonal(trial, h)
+            self._solve()
+            wp.launch(_update, dim=n, inputs=[nodes, self._dv], outputs=[self._velocity], device=dev)
+        inputs = [nodes, state_in.arrays, self._velocity, h, wp.float64(dt)]
+        wp.launch(_finish, dim=n, inputs=inputs, outputs=[state_out.arrays], device=dev)
+        for driver in model.drivers:
+            driver.apply(state_out)
+        for term in self.post_step:
+            term(model, state_in, state_out, dt)
+
+    def _solve(self) -> None:
+        dev = self.model.device
+        if self._cg_host is not None and not dev.is_capturing:
+            it, _, _ = self._cg_host()
+            s = self._stats.numpy()
+            s[0] += 1
+            s[1] += it
+            s[2] = max(s[2], it)
+            s[3] += int(it >= self.maxiter)
+            self._stats.assign(s)
+        else:
+            it, r2, atol2 = self._cg_device()
+            wp.launch(_count_iterations, dim=1, inputs=[it, r2, atol2], outputs=[self._stats], device=dev)
+
+    # -- the operator --------------------------------------------------------------------------------------------
+    def _stiffness_product(self, direction: wp.array, out: wp.array, h: float) -> None:
+        """out = (h D + h^2 K) direction at the Newton iterate."""
+        model, trial = self.model, self._trial
+        out.zero_()
+        network_tangent(model, trial, direction, out, h * h, edges=not self._edges_idle(trial))
+        for term in model.terms:
+            term.tangent(model, trial, direction, out, h * h, h)
+        for term in self._tangent_terms:
+            term.tangent(model, trial, direction, out, h * h, h)
+
+    def _diagonal(self, trial: State, h: float) -> None:
+        model = self.model
+        d = self._inv_diag
+        d.zero_()
+        network_tangent_diagonal(model, trial, d, h * h, edges=not self._edges_idle(trial))
+        for term in model.terms:
+            term.tangent_diagonal(model, trial, d, h * h, h)
+        wp.launch(
+            _finish_diagonal, dim=model.node_count, inputs=[model.node_params, h], outputs=[d], device=model.device
+        )
+
+    def _matvec(self, x, y, z, alpha, beta) -> None:
+        model = self.model
+        n, dev = model.node_count, model.device
+        wp.launch(_mask, dim=n, inputs=[model.node_params, x], outputs=[self._masked], device=dev)
+        self._stiffness_product(self._masked, self._stiff_x, self._dt)
+        inputs = [model.node_params, self._dt, x, self._stiff_x, y, float(alpha), float(beta)]
+        wp.launch(_apply_operator, dim=n, inputs=inputs, outputs=[z], device=dev)
+
+    def _precondition(self, x, y, z, alpha, beta) -> None:
+        n = self.model.node_count
+        inputs = [self._inv_diag, x, y, float(alpha), float(beta)]
+        wp.launch(_precondition, dim=n, inputs=inputs, outputs=[z], device=self.model.device)

@@ -1,0 +1,137 @@
+"""Node kernels of the implicit Euler step (:mod:`warpnet.integrators.implicit`): prediction, residual, the
+operator's mass part and diagonal, and the update. A node with 1/m = 0 (pinned or driven) is not an unknown."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..core.model import NodeParams, StateArrays
+
+
+@wp.kernel
+def _start(
+    # Model:
+    nodes: NodeParams,
+    # In:
+    state: StateArrays,
+    # Out:
+    velocity: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    velocity[i] = state.velocities[i]  # the first iterate V^0 = V_n (constrained nodes keep it: eq. 28's motion)
+
+
+@wp.kernel
+def _predict(
+    # In:
+    state: StateArrays,
+    velocity: wp.array(dtype=wp.vec3),
+    dt: float,
+    # Out:
+    positions: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    positions[i] = state.positions[i] + dt * velocity[i]  # X^k = X_n + dt V^k (eq. 42 at the end of the step)
+
+
+@wp.kernel
+def _residual(
+    # Model:
+    nodes: NodeParams,
+    # In:
+    state: StateArrays,
+    velocity: wp.array(dtype=wp.vec3),
+    forces: wp.array(dtype=wp.vec3),
+    dt: float,
+    # Out:
+    rhs: wp.array(dtype=wp.vec3),
+    dv: wp.array(dtype=wp.vec3),
+):
+    # r = m (V_n - V^k) + dt (F(X^k, V^k) + m g - alpha m V^k): eq. (43) at the end of the step, backward Euler
+    i = wp.tid()
+    r = wp.vec3(0.0)
+    if nodes.inv_mass[i] > 0.0:
+        m = nodes.mass[i]
+        v = velocity[i]
+        r = m * (state.velocities[i] - v) + dt * (forces[i] + m * nodes.gravity - (nodes.damping * m) * v)
+    rhs[i] = r
+    dv[i] = wp.vec3(0.0)
+
+
+@wp.kernel
+def _mask(nodes: NodeParams, x: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    out[i] = wp.where(nodes.inv_mass[i] > 0.0, x[i], wp.vec3(0.0))
+
+
+@wp.kernel
+def _apply_operator(
+    # Model:
+    nodes: NodeParams,
+    # In:
+    dt: float,
+    x: wp.array(dtype=wp.vec3),
+    stiff_x: wp.array(dtype=wp.vec3),
+    y: wp.array(dtype=wp.vec3),
+    alpha: float,
+    beta: float,
+    # Out:
+    z: wp.array(dtype=wp.vec3),
+):
+    # z = alpha A x + beta y, A = m (1 + alpha_d dt) + dt D + dt^2 K on free nodes, the identity elsewhere
+    i = wp.tid()
+    ax = x[i]
+    if nodes.inv_mass[i] > 0.0:
+        ax = (nodes.mass[i] * (1.0 + nodes.damping * dt)) * x[i] + stiff_x[i]
+    z[i] = alpha * ax + beta * y[i]
+
+
+@wp.kernel
+def _finish_diagonal(nodes: NodeParams, dt: float, diag: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    d = wp.vec3(1.0)
+    if nodes.inv_mass[i] > 0.0:
+        d = nodes.mass[i] * (1.0 + nodes.damping * dt) * wp.vec3(1.0) + diag[i]
+    diag[i] = wp.vec3(1.0 / d[0], 1.0 / d[1], 1.0 / d[2])
+
+
+@wp.kernel
+def _precondition(
+    inv_diag: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    y: wp.array(dtype=wp.vec3),
+    alpha: float,
+    beta: float,
+    z: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    z[i] = alpha * wp.cw_mul(inv_diag[i], x[i]) + beta * y[i]
+
+
+@wp.kernel
+def _update(nodes: NodeParams, dv: wp.array(dtype=wp.vec3), velocity: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    if nodes.inv_mass[i] > 0.0:
+        velocity[i] = velocity[i] + dv[i]
+
+
+@wp.kernel
+def _finish(
+    # Model:
+    nodes: NodeParams,
+    # In:
+    state: StateArrays,
+    velocity: wp.array(dtype=wp.vec3),
+    dt: float,
+    dt64: wp.float64,
+    # Out:
+    state_out: StateArrays,
+):
+    i = wp.tid()
+    v = wp.vec3(0.0)  # pinned and driven nodes stay put; drivers then write their X, V (eq. 28)
+    if nodes.inv_mass[i] > 0.0:
+        v = velocity[i]
+    state_out.velocities[i] = v
+    state_out.positions[i] = state.positions[i] + dt * v  # eq. (42)
+    if i == 0:
+        state_out.time[0] = state.time[0] + dt64
