@@ -71,7 +71,9 @@ def cloth(tmp_path):
 def test_layout_and_streaming_chunks(cloth):
     path = cloth[0]
     assert sorted(os.listdir(path.parent)) == ["cloth.usda", "cloth.usda.clips"]
-    chunks = sorted(os.listdir(path.parent / "cloth.usda.clips"))
+    (gen,) = os.listdir(path.parent / "cloth.usda.clips")  # the run's clip generation: <pid>-<8 hex digits>
+    assert gen.split("-")[0] == str(os.getpid()) and len(gen.split("-")[1]) == 8
+    chunks = sorted(os.listdir(path.parent / "cloth.usda.clips" / gen))
     assert chunks == [f"chunk_{i:04d}.usdc" for i in range(4)] + ["manifest.usda"]
     stage = Usd.Stage.Open(str(path))
     for prim in ("Mesh", "Edges", "Nodes"):
@@ -188,7 +190,8 @@ def test_speed_color_and_given_velocities_and_times(tmp_path):
     vel = [rng.standard_normal(p0.shape) for _ in range(4)]
     times = [0.5, 0.75, 1.0, 2.0]
     path = tmp_path / "q.usd"
-    with UsdExporter(path, topology_points=p0, faces=faces, color_by="speed", fps=FPS, up_axis="Y") as ex:
+    kw = dict(color_by="speed", fps=FPS, up_axis="Y", velocities="state")  # the given velocities, as they are
+    with UsdExporter(path, topology_points=p0, faces=faces, **kw) as ex:
         for k in range(4):
             ex.write_frame(p0, velocities=vel[k], time=times[k])
     stage = Usd.Stage.Open(str(path))
@@ -314,7 +317,9 @@ def test_bad_input(tmp_path):
         (dict(faces=faces[:, :2]), r"faces must have shape"),
         (dict(edges=-edges), r"edges\[0, 1\] = -1 is out of range"),
         (dict(edge_width=np.ones(3)), r"edge_width must have shape \(31,\)"),
-        (dict(color_by="stress"), "color_by"),
+        (dict(color_by="strain"), "color_by"),
+        (dict(velocities="forward"), "velocities must be one of"),
+        (dict(start_time_code=float("nan")), "start_time_code must be finite"),
         (dict(name="b.usda", binary=True), "binary"),
         (dict(faces=None, edges=None), "nothing to export"),
     ]

@@ -113,7 +113,7 @@ def test_standalone_keeps_source_topology_order_and_st(tmp_path):
         for k, x in enumerate(xs):
             ex.write_frame(x, time=k / FPS)
     stage, asset_stage = Usd.Stage.Open(str(out)), Usd.Stage.Open(str(path))
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Sheet"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Asset/Sheet"))
     asset = UsdGeom.Mesh(asset_stage.GetPrimAtPath("/Asset/Sheet"))
     assert list(mesh.GetFaceVertexCountsAttr().Get()) == list(asset.GetFaceVertexCountsAttr().Get())
     assert list(mesh.GetFaceVertexIndicesAttr().Get()) == list(asset.GetFaceVertexIndicesAttr().Get())
@@ -121,8 +121,8 @@ def test_standalone_keeps_source_topology_order_and_st(tmp_path):
     assert st.GetInterpolation() == "faceVarying" and list(st.GetIndices()) == list(st0.GetIndices())
     np.testing.assert_array_equal(np.asarray(st.Get()), np.asarray(st0.Get()))
     assert mesh.GetSubdivisionSchemeAttr().Get() == "catmullClark"
-    assert stage.GetPrimAtPath("/World/Sheet/topRow").IsA(UsdGeom.Subset)
-    got = read_points(out, "/World/Sheet")
+    assert stage.GetPrimAtPath("/World/Asset/Sheet/topRow").IsA(UsdGeom.Subset)
+    got = read_points(out, "/World/Asset/Sheet")
     assert got.shape == (4, len(pts), 3)
     for k, x in enumerate(xs):
         np.testing.assert_allclose(got[k][vi >= 0], x[vi[vi >= 0]], atol=1e-6)  # in the source's vertex order
@@ -256,7 +256,7 @@ def test_tablecloth_scene_writes_source_terms_override_and_colliders(tmp_path):
     summary = run_scene(sc, tmp_path / "out", frames=2, progress=False)
     stage = Usd.Stage.Open(summary["usd"])
     assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0.0, 2.0)
-    cloth = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
+    cloth = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Tablecloth/Cloth"))
     asset_stage = Usd.Stage.Open(str(ASSETS / "tablecloth.usda"))
     asset = UsdGeom.Mesh(asset_stage.GetPrimAtPath("/Tablecloth/Cloth"))
     assert list(cloth.GetFaceVertexCountsAttr().Get()) == list(asset.GetFaceVertexCountsAttr().Get())
@@ -277,7 +277,7 @@ def test_tablecloth_scene_writes_source_terms_override_and_colliders(tmp_path):
     m = np.asarray(UsdGeom.Xformable(mesh).ComputeLocalToWorldTransform(2.0))
     local = np.asarray(mesh.GetPointsAttr().Get(2.0), dtype=np.float64)
     world = 0.01 * (np.column_stack([local, np.ones(len(local))]) @ m)[:, :3]
-    np.testing.assert_allclose(world, read_points(summary["usd"], "/World/Cloth")[-1], atol=2e-6)
+    np.testing.assert_allclose(world, read_points(summary["usd"], "/World/Tablecloth/Cloth")[-1], atol=2e-6)
     assert UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()[0].GetPath() == "/Tablecloth/Looks/Linen"
 
 
@@ -326,14 +326,14 @@ def test_two_prims_make_one_cloth_and_two_outputs(tmp_path):
     with UsdExporter(out, topology_points=net.positions, source=[a, b], vertex_index=vi, color_by=None) as ex:
         for x in xs:
             ex.write_frame(x)
-    got = read_points(out, "/World/Panel")
+    got = read_points(out, "/World/Asset/Panel")
     np.testing.assert_allclose(got[1], xs[1][vi[len(pts) :]], atol=1e-6)
     # without the clip folder a reader still finds the topology, but no points
     import shutil
 
     shutil.rmtree(tmp_path / "two.usda.clips")
     stage = Usd.Stage.Open(str(out))
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Panel"))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Asset/Panel"))
     assert list(mesh.GetFaceVertexCountsAttr().Get()) == [3, 3] and mesh.GetPointsAttr().Get(1.0) is None
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 SPIN_UP = "spin-up-beam"
 BEAM_OPTIONS = ("network", "segments", "constants", "integrator", "dt", "duration", "no_usd", "no_plot")
-CLOTH_OPTIONS = ("resolution", "frames")
+CLOTH_OPTIONS = ("resolution", "frames", "start_frame")
 
 
 def _positive_float(text: str) -> float:
@@ -96,6 +96,9 @@ def _parser() -> argparse.ArgumentParser:
         "--resolution", type=_count(2), default=None, help="override the scene's grid resolution (n x n)"
     )
     cloth.add_argument("--frames", type=_count(1), default=None, help="override the number of frames")
+    cloth.add_argument(
+        "--start-frame", type=int, default=None, help="time code of frame 0 (default: the source's start, else 0)"
+    )
     _add_sweep(sub, common)
     return p
 
@@ -200,6 +203,8 @@ def _run_scene(args) -> int:
         overrides["resolution"] = args.resolution
     if args.frames is not None:
         overrides["frames"] = args.frames
+    if args.start_frame is not None:
+        overrides["start_frame"] = args.start_frame
     summary = scenes.run_scene(
         sc, args.out, device=args.device, progress=not args.no_progress, overwrite=args.overwrite, **overrides
     )

@@ -1,37 +1,30 @@
 """Streaming USD export of mechanical networks (NumPy in, OpenUSD out; ``pxr`` is imported lazily).
 
-Files on disk (a top layer and value-clip chunks, memory flat in the number of frames) and crash safety
-(temporary names, then renames): docs/usd_output.md.
+Files on disk (a top layer and value-clip chunks, memory flat in the number of frames), crash safety, time, colour
+and what a DCC reads: docs/usd_output.md.
 
 Prims under the root Xform: ``Mesh`` (faces; static counts/indices, ``subdivisionScheme = none``,
 ``doubleSided``, per-vertex normals) -- or, with ``source`` (the :class:`~warpnet.io.usd_read.SourceMesh` records
-of an imported cloth, ``net.meta["sources"]``, and ``vertex_index``), one Mesh per source mesh, named like it, in
-the source's topology and vertex order (welded duplicates move together; points no face uses stay put) with its
-constant attributes (``primvars:st``...) copied (:func:`~warpnet.io.usd_layers.copy_source_mesh`) --
-``Edges`` (one linear, nonperiodic ``BasisCurves`` with two vertices per edge; ``primvars:tension`` is uniform,
-one value per edge) and ``Nodes`` (``Points``).
-Every frame samples ``points``, ``extent`` (bounding box, padded by half the largest width for curves
-and points), ``velocities`` (units per second), ``primvars:displayColor`` and, when given,
-``primvars:tension`` and ``primvars:moment`` (per node, vertex interpolation; on the curves repeated at
-both ends of each edge).  Velocities that are not given are finite differences of the positions:
-central ``(x[k+1] - x[k-1]) / (t[k+1] - t[k-1])``, one-sided at the first and last frame, zero for a
-single frame (``t`` in seconds, i.e. time code / fps); hence a frame reaches disk when its successor
-arrives (or at ``close()``).  Frame ``k`` has time code ``k``, or ``time * fps`` when ``time`` is given, snapped to
-the nearest integer when within 1e-4 of it, so frames at ``k / fps`` s get exactly the codes ``k`` (startTimeCode
-is the first frame's code, endTimeCode the last's: 0 and the frame count for ``run_scene``). Which optional
-quantities exist is fixed by the first frame (clips need the same attributes in every chunk).  ``close()``
-with no frames writes ``topology_points`` as frame 0.
+of an imported cloth, ``net.meta["sources"]``, and ``vertex_index``), one Mesh per source mesh at its source path
+under the root (:func:`~warpnet.io.usd_prims.source_prims`), in the source's topology and vertex order with its
+constant attributes copied (:func:`~warpnet.io.usd_layers.copy_source_mesh`) -- ``Edges`` (linear ``BasisCurves``,
+two vertices per edge; ``primvars:tension`` uniform) and ``Nodes`` (``Points``).
+Every frame samples ``points``, ``extent`` (padded by half the largest width for curves and points),
+``velocities`` [units/s] (``velocities="central"``: the frame-averaged (x[k+1] - x[k-1]) / (t[k+1] - t[k-1]) of the
+written positions, so a frame reaches disk when its successor arrives; "backward"; "state": the given ones;
+:mod:`warpnet.io.usd_fields`), ``primvars:displayColor`` and, when given, ``primvars:tension``,
+``primvars:moment`` and ``primvars:stress`` (per node, vertex interpolation; on the curves at both ends of each
+edge). Frame ``k`` has time code ``start_time_code + k``, or ``start_time_code + time * fps`` when ``time`` is
+given, snapped to the nearest integer within 1e-4 (startTimeCode and endTimeCode are the first and last frame's).
+The first frame fixes which optional quantities exist; ``close()`` with no frames writes ``topology_points``.
 
-Colour (:mod:`warpnet.io.usd_layers`): the value ``v`` of ``color_by`` ("tension": per edge, averaged over
-incident edges for mesh/point vertices; "moment": per node; "speed": ``|velocity|`` per node) maps to the
-blue-white-red scale over ``(lo, hi)``: ``color_range`` when given, otherwise ``(-a, a)`` with ``a`` the
-``color_percentile``-th percentile (99 by default) of ``|v|`` over the whole run. Then the colours are written
-into the chunks at ``close()``, once the range is known (each chunk is reopened once). The range used is stored
-on the root prim as ``warpnet:colorRange`` (with ``warpnet:colorBy``) so a legend can be drawn. ``material=True``
-adds a ``UsdPreviewSurface`` reading displayColor; ``colliders`` (:class:`~warpnet.io.usd_layers.ColliderGeometry`)
-are written under ``<root>/Colliders``.
-
-Override layer (``mode="override"``) and missing clip folders: :mod:`warpnet.io.usd_layers`.
+Colour (:mod:`warpnet.io.usd_layers`): ``color_by`` ("auto": "stress" when frames carry it (a sheet), else
+"tension"; "tension": per edge, averaged over incident edges at vertices; "stress", "moment": per node; "speed":
+the written ``|velocity|``) maps to the blue-white-red scale over ``color_range``, or ``(-a, a)`` with ``a`` the
+``color_percentile``-th percentile of ``|v|`` over the whole run, written into the chunks at ``close()``; the range
+is stored on the root prim (``warpnet:colorRange``, ``warpnet:colorBy``). ``material=True`` adds a
+``UsdPreviewSurface`` on displayColor; ``colliders`` go under ``<root>/Colliders``. Override layer
+(``mode="override"``) and missing clip folders: :mod:`warpnet.io.usd_layers`.
 """
 
 from __future__ import annotations
@@ -45,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from .files import Publishing
-from .usd_files import check_target, publish, remove
+from .usd_fields import VELOCITIES, auto_color, frame_velocities, node_fields
+from .usd_files import check_target, generation_dirs, publish, remove
 from .usd_layers import ColliderGeometry, color_sample, diverging_colors, prim_colors, robust_range, write_top_layer
 from .usd_prims import (
     EDGES,
@@ -65,7 +59,8 @@ from .usd_read import _pxr, read_points
 __all__ = ["ColliderGeometry", "UsdExporter", "diverging_colors", "read_points"]
 
 _FORMATS = {".usda": "usda", ".usdc": "usdc", ".usd": "usdc"}
-_COLOR_BY = ("tension", "moment", "speed")
+_COLOR_BY = ("auto", "tension", "stress", "moment", "speed")
+_FIELDS = ("moment", "stress")  # per-node fields, written as primvars:<name>
 
 
 class UsdExporter(Publishing):
@@ -90,7 +85,7 @@ class UsdExporter(Publishing):
         node_width: float | np.ndarray = 0.02,
         fps: float = 60.0,
         up_axis: str = "Z",
-        color_by: str | None = "tension",
+        color_by: str | None = "auto",
         color_range: tuple[float, float] | None = None,
         root: str = "/World",
         overwrite: bool = False,
@@ -102,6 +97,8 @@ class UsdExporter(Publishing):
         material: bool = False,
         colliders: list[ColliderGeometry] = (),
         color_percentile: float = 99.0,
+        velocities: str = "central",
+        start_time_code: float = 0.0,
     ) -> None:
         self.path = Path(path).absolute()
         ext = self.path.suffix.lower()
@@ -125,6 +122,10 @@ class UsdExporter(Publishing):
             color_range = (lo, hi)
         if not 0.0 < float(color_percentile) <= 100.0:
             raise ValueError(f"color_percentile must lie in (0, 100], got {color_percentile}")
+        if velocities not in VELOCITIES:
+            raise ValueError(f"velocities must be one of {VELOCITIES}, got {velocities!r}")
+        if not np.isfinite(start_time_code):
+            raise ValueError(f"start_time_code must be finite, got {start_time_code}")
         if mode not in ("standalone", "override"):
             raise ValueError(f"mode must be 'standalone' or 'override', got {mode!r}")
         Sdf = _pxr().Sdf
@@ -163,6 +164,8 @@ class UsdExporter(Publishing):
             self._degree = np.maximum(np.bincount(self._edges.ravel(), minlength=n), 1)
 
         self._fps = float(fps)
+        self._start_tc = float(start_time_code)
+        self._velocity_mode = velocities
         self._up = up_axis
         self._color_by = color_by if mode == "standalone" else None
         self._crange = color_range
@@ -175,16 +178,16 @@ class UsdExporter(Publishing):
         check_target((self.path, self._clips_dir), overwrite)
         tag = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self._tmp_top = self.path.with_name(f".{self.path.stem}.tmp-{tag}{ext}")
-        self._tmp_clips = self.path.with_name(f".{self._clips_dir.name}.tmp-{tag}")
+        self._tmp_clips = generation_dirs(self._tmp_top, self._clips_dir, tag)  # .<x>.clips.tmp-<tag>/<tag>/
         self._tag = tag
-        self._tmp_clips.mkdir()
         # Removes the temporaries if the exporter is dropped without close() (e.g. the program aborts).
-        self._finalizer = weakref.finalize(self, remove, self._tmp_top, self._tmp_clips)
+        self._finalizer = weakref.finalize(self, remove, self._tmp_top, self._tmp_clips.parent)
 
         self._channels: dict[tuple, object] | None = None  # fixed by the first frame
-        self._has_tension = self._has_moment = False
-        self._pending: tuple | None = None  # (tc, pos, vel, tens, mom): waits for its successor
-        self._prev: tuple[float, np.ndarray] | None = None  # (tc, pos) of the last committed frame
+        self._has_tension = False
+        self._fields: tuple[str, ...] = ()  # the per-node fields of every frame (the first frame decides)
+        self._pending: tuple | None = None  # (tc, pos, vel, tens, fields): waits for its successor
+        self._prev: tuple | None = None  # the last committed frame
         self._last_tc: float | None = None
         self._frames = 0
         self._chunks: list[list] = []  # [file name, first tc, last tc, frame count]
@@ -193,16 +196,15 @@ class UsdExporter(Publishing):
 
     # -- public API ---------------------------------------------------------------------------------
     def write_state(self, model, state, time: float | None = None) -> None:
-        """Add one frame from a :class:`~warpnet.State` of ``model``: positions, velocities, and, when the exporter
-        colours or records them, the edge tensions and the elbow moments summed at their apex nodes."""
-        mom = None
-        if self._color_by == "moment":
-            apex = model.elbows[:, 0]
-            mom = np.bincount(apex, weights=state.moments.numpy().astype(np.float64), minlength=model.node_count)
+        """Add one frame from a :class:`~warpnet.State` of ``model``: positions (velocities with
+        ``velocities="state"``), edge tensions when the exporter has edges, and the per-vertex fields of
+        :func:`~warpnet.io.usd_fields.node_fields` (a sheet's membrane stress and plate moment; the elbow moments
+        of an edge network when it colours by them)."""
+        fields = node_fields(model, state, elbow_moments=self._color_by == "moment")
         tens = state.tensions.numpy() if self._edges is not None else None
-        self.write_frame(
-            state.positions.numpy(), state.velocities.numpy(), tens, mom, time=state.t if time is None else time
-        )
+        vel = state.velocities.numpy() if self._velocity_mode == "state" else None  # else from the positions
+        t = state.t if time is None else time
+        self.write_frame(state.positions.numpy(), vel, tens, fields.get("moment"), t, fields.get("stress"))
 
     def write_frame(
         self,
@@ -211,8 +213,10 @@ class UsdExporter(Publishing):
         tensions: np.ndarray | None = None,
         node_moments: np.ndarray | None = None,
         time: float | None = None,
+        node_stress: np.ndarray | None = None,
     ) -> None:
-        """Add one frame; ``time`` in seconds gives time code ``time * fps``, else the code is the index."""
+        """Add one frame; ``time`` in seconds gives time code ``start_time_code + time * fps``, else the code is
+        ``start_time_code`` + the frame's index. ``velocities`` are written only with ``velocities="state"``."""
         if self._state != "open":
             raise RuntimeError(f"write_frame() after close() or abort(): exporter is {self._state}")
         # Validate everything before touching state, so a rejected frame leaves the exporter usable.
@@ -222,21 +226,26 @@ class UsdExporter(Publishing):
         if tensions is not None and self._edges is None:
             raise ValueError("tensions given but the exporter has no edges")
         tens = None if tensions is None else _as_float("tensions", tensions, (m,))
-        mom = None if node_moments is None else _as_float("node_moments", node_moments, (n,))
+        given = {"moment": node_moments, "stress": node_stress}
+        fields = {k: _as_float(f"node_{k}", v, (n,)) for k, v in given.items() if v is not None}
         started = self._channels is not None
-        for name, had, now in ("tensions", self._has_tension, tens), ("node_moments", self._has_moment, mom):
-            if started and had != (now is not None):
-                raise ValueError(f"{name} must be given in every frame or in none (the first frame decides)")
-        tc = float(self._frames + (self._pending is not None)) if time is None else float(time) * self._fps
+        if started and (tens is not None) != self._has_tension:
+            raise ValueError("tensions must be given in every frame or in none (the first frame decides)")
+        if started and tuple(fields) != self._fields:
+            raise ValueError(
+                f"node fields {tuple(fields)} differ from the first frame's {self._fields}: give the same in every one"
+            )
+        index = self._frames + (self._pending is not None)
+        tc = self._start_tc + (float(index) if time is None else float(time) * self._fps)
         if not np.isfinite(tc):
             raise ValueError(f"time must be finite, got {time}")
         tc = frame_code(tc)
         if self._last_tc is not None and tc <= self._last_tc:
             raise ValueError(f"time codes must increase: frame time code {tc} <= previous {self._last_tc}")
         if not started:
-            self._start(tens is not None, mom is not None)
+            self._start(tens is not None, tuple(fields))
         self._last_tc = tc
-        frame = (tc, pos, vel, tens, mom)
+        frame = (tc, pos, vel, tens, fields)
         if self._pending is not None:
             self._commit(self._pending, frame)
         self._pending = frame
@@ -270,13 +279,20 @@ class UsdExporter(Publishing):
         self._abort()
 
     # -- frame pipeline -----------------------------------------------------------------------------
-    def _start(self, has_tension: bool, has_moment: bool) -> None:
+    def _start(self, has_tension: bool, fields: tuple[str, ...]) -> None:
         """Fix the set of time-varying attributes (clips need the same attributes in every chunk)."""
         Sdf = _pxr().Sdf
         T = Sdf.ValueTypeNames
-        self._has_tension, self._has_moment = has_tension, has_moment
-        if {"tension": not has_tension, "moment": not has_moment}.get(self._color_by, False):
-            # Silent for the default on a mesh without edges, where tension colouring cannot apply.
+        self._has_tension, self._fields = has_tension, fields
+        if self._color_by == "auto":
+            self._color_by = auto_color("auto", "stress" in fields, self._edges is not None)
+        missing = (
+            not has_tension
+            if self._color_by == "tension"
+            else self._color_by in _FIELDS and (self._color_by not in fields)
+        )
+        if missing:
+            # Silent for tension on a mesh without edges, where tension colouring cannot apply.
             if self._color_by != "tension" or self._edges is not None:
                 warnings.warn(f"no {self._color_by} in the first frame: no displayColor", stacklevel=3)
             self._color_by = None
@@ -289,8 +305,8 @@ class UsdExporter(Publishing):
                 ch[prim.path, prim.normals] = T.Normal3fArray
             if self._color_by:
                 ch[prim.path, "primvars:displayColor"] = T.Color3fArray
-            if has_moment and self._mode == "standalone":
-                ch[prim.path, "primvars:moment"] = T.FloatArray
+            for name in fields if self._mode == "standalone" else ():
+                ch[prim.path, f"primvars:{name}"] = T.FloatArray
             if prim.kind == "edges" and has_tension:
                 ch[prim.path, "primvars:tension"] = T.FloatArray
         self._channels = ch
@@ -298,15 +314,11 @@ class UsdExporter(Publishing):
     def _commit(self, frame: tuple | None, nxt: tuple | None) -> None:
         if frame is None:
             return
-        tc, pos, vel, tens, mom = frame
-        if vel is None:
-            lo = self._prev if self._prev is not None else (tc, pos)
-            hi = (nxt[0], nxt[1]) if nxt is not None else (tc, pos)
-            dt = (hi[0] - lo[0]) / self._fps
-            vel = (hi[1] - lo[1]) / dt if dt > 0 else np.zeros_like(pos)
-        self._prev = (tc, pos)
+        tc, pos, vel, tens, fields = frame
+        vel = frame_velocities(self._velocity_mode, self._prev, frame, nxt, self._fps)
+        self._prev = frame
         layer = self._chunk_layer(tc)
-        for (path, attr), value in self._samples(tc, pos, vel, tens, mom).items():
+        for (path, attr), value in self._samples(tc, pos, vel, tens, fields).items():
             layer.SetTimeSample(path.AppendProperty(attr), tc, value)
         chunk = self._chunks[-1]
         chunk[2] = tc
@@ -315,24 +327,28 @@ class UsdExporter(Publishing):
         if chunk[3] == self._chunk_frames:
             self._release_chunk()
 
-    def _color_values(self, vel, tens, mom) -> tuple:
+    def _color_values(self, vel, tens, fields) -> tuple:
         """(per-node value, per-edge value or None) of ``color_by``."""
         if self._color_by == "tension":
             return np.bincount(self._edges.ravel(), np.repeat(tens, 2), self._n) / self._degree, tens
-        return (mom if self._color_by == "moment" else np.sqrt(np.einsum("ij,ij->i", vel, vel))), None
+        if self._color_by in _FIELDS:
+            return fields[self._color_by], None
+        return np.sqrt(np.einsum("ij,ij->i", vel, vel)), None
 
-    def _samples(self, tc, pos, vel, tens, mom) -> dict:
+    def _samples(self, tc, pos, vel, tens, fields) -> dict:
         Vt = _pxr().Vt
         p = np.ascontiguousarray(pos, dtype=np.float32)
         v = np.ascontiguousarray(vel, dtype=np.float32)
         out = {}
         if self._color_by:
-            node_q, edge_q = self._color_values(vel, tens, mom)
+            node_q, edge_q = self._color_values(vel, tens, fields)
             if self._crange is not None:
                 out.update(prim_colors(self._prims, self._crange, self._edges, len(self._fixed), node_q, edge_q))
             else:  # coloured at close(), once the whole run's range is known
                 self._color_samples.append(color_sample(edge_q if edge_q is not None else node_q))
                 self._color_stash.append((tc, np.float32(node_q), None if edge_q is None else np.float32(edge_q)))
+        if self._mode != "standalone":
+            fields = {}
 
         def vec3(a):
             return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(a, dtype=np.float32))
@@ -350,25 +366,26 @@ class UsdExporter(Publishing):
             if prim.kind == "edges":
                 e = self._edges.ravel()
                 pp, vv, pad = np.take(p, e, axis=0), np.take(v, e, axis=0), 0.5 * float(self._edge_w.max())
-                mm = None if mom is None else mom[e]
+                per_point = {k: f[e] for k, f in fields.items()}
                 if tens is not None:
                     out[path, "primvars:tension"] = Vt.FloatArray.FromNumpy(tens.astype(np.float32))
             elif prim.select is not None:
                 pp, vv, pad = np.take(p_ext, prim.select, axis=0), np.take(v_ext, prim.select, axis=0), 0.0
-                mm = None if mom is None else np.concatenate([mom, np.zeros(len(self._fixed))])[prim.select]
+                zeros = np.zeros(len(self._fixed))
+                per_point = {k: np.concatenate([f, zeros])[prim.select] for k, f in fields.items()}
                 if prim.from_world is not None:  # world meters -> the source prim's local space and units
                     m = np.float32(prim.from_world)
                     pp, vv = pp @ m[:3, :3] + m[3, :3], vv @ m[:3, :3]
             else:
-                pp, vv, mm = p, v, mom
+                pp, vv, per_point = p, v, fields
                 pad = 0.5 * float(self._node_w.max()) if prim.kind == "nodes" else 0.0
             out[path, "points"] = vec3(pp)
             out[path, "velocities"] = vec3(vv)
             out[path, "extent"] = bbox(pp, pad)
             if prim.normals:
                 out[path, prim.normals] = vec3(vertex_normals(prim, pp, self._up))
-            if mm is not None and self._mode == "standalone":
-                out[path, "primvars:moment"] = Vt.FloatArray.FromNumpy(mm.astype(np.float32))
+            for name, f in per_point.items():
+                out[path, f"primvars:{name}"] = Vt.FloatArray.FromNumpy(f.astype(np.float32))
         return out
 
     # -- layers -------------------------------------------------------------------------------------

@@ -23,7 +23,9 @@ them) normals, in the source prim's local space and units (the inverse of ``Sour
 time the cloth was read). The clips are anchored at the source prims' deepest common ancestor (which must not
 be the pseudo-root). Sublayered above the asset (``subLayers = [@cloth.over.usd@, @asset.usd@]``) it animates the
 asset while its materials, UVs and subdivision stay as authored: clip samples in a stronger layer win over the
-asset's default values. No colour, stage metadata other than the time codes, or material is written.
+asset's default values. Its stage metadata make it stand on its own (opened alone, or as the root of a shot):
+the source stage's upAxis and metersPerUnit (:func:`source_units`), the run's timeCodesPerSecond,
+framesPerSecond, start and end codes, and defaultPrim (the source's top prim). No colour or material is written.
 
 Missing clips: a reader that cannot find ``<target>.clips/`` (the folder was not copied with the top file) warns
 "Unable to open clip layer" and finds the topology, UVs and colliders but no ``points`` at any time (a default
@@ -154,18 +156,21 @@ def _copy_attributes(src, dst, skip: set) -> None:
                 b.SetMetadata(key, a.GetMetadata(key))
 
 
-def define_material(stage, root, meshes) -> None:
-    """A ``UsdPreviewSurface`` reading ``displayColor`` at ``<root>/Looks/ClothMaterial``, bound to ``meshes``."""
+def define_material(stage, root, meshes, shown: str | None = None) -> None:
+    """A ``UsdPreviewSurface`` reading ``displayColor`` at ``<root>/Looks/ClothMaterial``, bound to ``meshes``;
+    ``shown`` names the quantity displayColor maps (in the material's documentation)."""
     px = _pxr()
     Sdf, UsdShade = px.Sdf, px.UsdShade
     T = Sdf.ValueTypeNames
     mat = UsdShade.Material.Define(stage, root.AppendPath("Looks/ClothMaterial"))
+    what = f"warpnet's {shown} on the colour scale of warpnet:colorRange" if shown else "none: the fallback grey"
+    mat.GetPrim().SetDocumentation(f"diffuse colour = primvars:displayColor ({what})")
     surf = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PreviewSurface"))
     surf.CreateIdAttr("UsdPreviewSurface")
     surf.CreateInput("roughness", T.Float).Set(0.8)
     reader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("DisplayColor"))
     reader.CreateIdAttr("UsdPrimvarReader_float3")
-    reader.CreateInput("varname", T.Token).Set("displayColor")
+    reader.CreateInput("varname", T.String).Set("displayColor")
     reader.CreateInput("fallback", T.Float3).Set((0.8, 0.8, 0.8))
     surf.CreateInput("diffuseColor", T.Color3f).ConnectToSource(reader.CreateOutput("result", T.Float3))
     mat.CreateSurfaceOutput().ConnectToSource(surf.CreateOutput("surface", T.Token))
@@ -174,9 +179,9 @@ def define_material(stage, root, meshes) -> None:
         UsdShade.MaterialBindingAPI.Apply(prim).Bind(mat)
 
 
-def write_colliders(stage, root, colliders, fps: float, frame_code) -> None:
+def write_colliders(stage, root, colliders, code) -> None:
     """Each :class:`ColliderGeometry` as a Mesh under ``<root>/Colliders``; sample times [s] become time codes
-    through ``frame_code(t fps)`` (the exporter's snapping to integer frames)."""
+    through ``code(t)`` (the exporter's: the start code plus ``t fps``, snapped to integer frames)."""
     px = _pxr()
     UsdGeom, Vt = px.UsdGeom, px.Vt
     if not colliders:
@@ -197,13 +202,13 @@ def write_colliders(stage, root, colliders, fps: float, frame_code) -> None:
                 pts_attr.Set(_vec3(p))
                 ext_attr.Set(ext)
             else:
-                tc = frame_code(float(c.times[k]) * fps)
+                tc = code(float(c.times[k]))
                 pts_attr.Set(_vec3(p), tc)
                 ext_attr.Set(ext, tc)
         if c.translations is not None:
             op = g.AddTranslateOp()
             for t, d in zip(c.translation_times, c.translations, strict=True):
-                op.Set(px.Gf.Vec3d(*map(float, d)), frame_code(float(t) * fps))
+                op.Set(px.Gf.Vec3d(*map(float, d)), code(float(t)))
 
 
 def write_top_layer(ex) -> None:
@@ -219,7 +224,11 @@ def write_top_layer(ex) -> None:
     stage.SetEndTimeCode(ex._chunks[-1][2])
     T = Sdf.ValueTypeNames
     if ex._mode == "override":
+        up, mpu = source_units(ex._prims[0].source)
+        UsdGeom.SetStageUpAxis(stage, up)
+        UsdGeom.SetStageMetersPerUnit(stage, mpu)
         root = stage.OverridePrim(ex._root)
+        stage.SetDefaultPrim(stage.GetPrimAtPath(ex._root.GetPrefixes()[0]))
         for prim in ex._prims:
             g = stage.OverridePrim(prim.path)
             for attr, type_name in ((a, t) for (p, a), t in ex._channels.items() if p == prim.path):
@@ -231,7 +240,7 @@ def write_top_layer(ex) -> None:
     else:
         root = _write_standalone(ex, stage)
     clips = Usd.ClipsAPI(root)
-    base = f"./{ex._clips_dir.name}/"  # relative to the top file, i.e. the final folder name
+    base = f"./{ex._clips_dir.name}/{ex._tmp_clips.name}/"  # relative to the top file: the run's clip generation
     clips.SetClipAssetPaths([Sdf.AssetPath(base + c[0]) for c in ex._chunks])
     clips.SetClipPrimPath(str(ex._root))
     clips.SetClipManifestAssetPath(Sdf.AssetPath(base + "manifest.usda"))
@@ -240,6 +249,14 @@ def write_top_layer(ex) -> None:
     clips.SetClipTimes(sorted({(t, t) for c in ex._chunks for t in (c[1], c[2])}))
     layer.Save()
     del stage, layer
+
+
+def source_units(source) -> tuple[str, float]:
+    """(upAxis token, metersPerUnit) of the stage ``source`` (a :class:`~warpnet.io.usd_read.SourceMesh` read from
+    USD) comes from, as that stage declares them (USD's fallbacks where it does not)."""
+    px = _pxr()
+    stage = px.Usd.Stage.Open(source.file, px.Usd.Stage.LoadNone)
+    return px.UsdGeom.GetStageUpAxis(stage), float(px.UsdGeom.GetStageMetersPerUnit(stage))
 
 
 def _write_standalone(ex, stage):
@@ -269,6 +286,9 @@ def _write_standalone(ex, stage):
     for prim in ex._prims:
         path = prim.path
         if prim.kind == "mesh":
+            for above in path.GetParentPath().GetPrefixes():  # the source's hierarchy, as plain Xforms
+                if above.HasPrefix(ex._root) and above != ex._root and not stage.GetPrimAtPath(above):
+                    UsdGeom.Xform.Define(stage, above)
             if prim.source is not None:
                 copy_source_mesh(stage, path, prim.source, skip_color=bool(ex._color_by))
                 g = UsdGeom.Mesh(stage.GetPrimAtPath(path))
@@ -301,9 +321,9 @@ def _write_standalone(ex, stage):
         g.CreateExtentAttr()
         if ex._color_by:
             g.CreateDisplayColorPrimvar(color_interp)
-        if ex._has_moment:
-            UsdGeom.PrimvarsAPI(g).CreatePrimvar("moment", T.FloatArray, tok.vertex)
+        for name in ex._fields:  # per-vertex fields (warpnet.io.usd_fields)
+            UsdGeom.PrimvarsAPI(g).CreatePrimvar(name, T.FloatArray, tok.vertex)
     if ex._material and meshes:
-        define_material(stage, ex._root, meshes)
-    write_colliders(stage, ex._root, ex._colliders, ex._fps, frame_code)
+        define_material(stage, ex._root, meshes, ex._color_by)
+    write_colliders(stage, ex._root, ex._colliders, lambda t: frame_code(ex._start_tc + t * ex._fps))
     return root

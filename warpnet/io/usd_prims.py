@@ -45,7 +45,9 @@ def source_prims(sources: list, vertex_index, node_count: int, mode: str, root):
     """(prims, anchor, fixed points) for writing ``sources`` (:class:`~warpnet.io.usd_read.SourceMesh`): one mesh
     prim per source, its points picked from the nodes through ``vertex_index`` (points no face uses follow no node
     and keep their place: they are appended after the nodes as ``fixed``). In the override mode the prims keep the
-    source paths and the clips are anchored at their deepest common ancestor."""
+    source paths and the clips are anchored at their deepest common ancestor; standalone, a prim read from USD is
+    written at its full source path under ``root`` (``/Asset/Cloth`` -> ``/World/Asset/Cloth``), one read by
+    trimesh at ``root/<name>``."""
     Sdf = _pxr().Sdf
     total = sum(s.point_count for s in sources)
     vi = np.asarray(vertex_index if vertex_index is not None else np.arange(total))
@@ -71,6 +73,9 @@ def source_prims(sources: list, vertex_index, node_count: int, mode: str, root):
             fixed.append(s.points[lost])
         if mode == "override":
             path, inv, normals = Sdf.Path(s.path), np.linalg.inv(s.to_world), s.normals_name
+        elif s.path is not None:  # the source's full path under the root: /World/Asset/Cloth
+            rel = Sdf.Path(s.path).MakeRelativePath(Sdf.Path.absoluteRootPath)
+            path, inv, normals = root.AppendPath(rel), None, "normals"
         else:
             path, inv, normals = root.AppendChild(s.name), None, "normals"
         tris = triangles_t(fan_triangulate(s.face_indices, s.face_counts))

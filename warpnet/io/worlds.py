@@ -12,9 +12,8 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from .usd import UsdExporter
+from .usd_fields import node_fields
 
 
 class WorldExporters:
@@ -45,7 +44,8 @@ class WorldExporters:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         model = batch.model
-        self._color_by = exporter_options.get("color_by", "tension")
+        self._color_by = exporter_options.get("color_by", "auto")
+        self._state_velocities = exporter_options.get("velocities") == "state"
         self.exporters: dict[int, UsdExporter] = {}
         """The exporter of each written world."""
         try:
@@ -66,22 +66,19 @@ class WorldExporters:
     def write_state(self, state, time: float | None = None) -> None:
         """Add ``state`` (a State of ``batch.model``) as one frame of every world's file."""
         b = self.batch
-        x, v, t = state.positions.numpy(), state.velocities.numpy(), state.tensions.numpy()
-        mom = None
-        if self._color_by == "moment":  # the elbow moments summed at their apex nodes, as UsdExporter.write_state
-            model = b.model
-            mom = np.bincount(
-                model.elbows[:, 0], weights=state.moments.numpy().astype(np.float64), minlength=model.node_count
-            )
+        x, t = state.positions.numpy(), state.tensions.numpy()
+        v = state.velocities.numpy() if self._state_velocities else None
+        fields = node_fields(b.model, state, elbow_moments=self._color_by == "moment")  # as UsdExporter.write_state
         when = state.t if time is None else time
         for w, exporter in self.exporters.items():
             nodes, edges = b.world_slice(w, "node"), b.world_slice(w, "edge")
             exporter.write_frame(
                 x[nodes],
-                v[nodes],
+                None if v is None else v[nodes],
                 t[edges] if len(b.world_edges[w]) else None,
-                None if mom is None else mom[nodes],
+                fields["moment"][nodes] if "moment" in fields else None,
                 time=when,
+                node_stress=fields["stress"][nodes] if "stress" in fields else None,
             )
 
     def close(self) -> list[Path]:

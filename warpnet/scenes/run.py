@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -68,16 +69,25 @@ def run_scene(
     overwrite: bool = False,
     resolution: int | None = None,
     frames: int | None = None,
+    start_frame: float | None = None,
 ) -> dict:
     """Simulate ``scene`` and write its USD animation into ``out_dir``; returns a summary dict.
 
     ``frames_callback(sim)`` is called after every frame. ``resolution`` (n: an n x n grid; the substeps grow
     with n so that dt stays below the stability limit, which scales with the spacing) and ``frames`` override the
-    scene. The USD holds frame 0 (the initial state) and every simulated frame, at time code t fps; it is written
+    scene. The USD holds frame 0 (the initial state) and every simulated frame, at time code ``start + t fps``:
+    ``start`` is ``start_frame``, else [output].start_frame, else the startTimeCode of a USD mesh network's stage,
+    else 0; ``fps`` is [run].fps, else that stage's timeCodesPerSecond (when authored), else 30. It is written
     under temporary names and renamed, inside a locked :class:`~warpnet.io.files.OutputFolder`, and its path must
     stay inside ``out_dir``.
     """
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
+    source_start, source_fps = source_timing(sc)
+    if source_fps is not None and "fps" not in sc.data.get("run", {}):
+        sc = sc.with_overrides({"run.fps": source_fps})
+    if start_frame is not None and not (isinstance(start_frame, (int, float)) and math.isfinite(start_frame)):
+        raise SceneError(f"{sc.source}: start_frame = {start_frame!r}: expected a finite time code")
+    start = next((float(s) for s in (start_frame, sc.output["start_frame"], source_start) if s is not None), 0.0)
     if resolution is not None:
         if sc.network["builder"] != "grid":
             raise SceneError(f"{sc.source}: resolution override: only for a grid network")
@@ -98,10 +108,30 @@ def run_scene(
                 except ValueError as exc:
                     raise SceneError(str(exc)) from None
                 paths[key].parent.mkdir(parents=True, exist_ok=True)
-        return _run(sc, n_frames, device, paths, progress, frames_callback, overwrite)
+        return _run(sc, n_frames, device, paths, progress, frames_callback, overwrite, start)
 
 
-def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callback, overwrite) -> dict:
+def source_timing(sc: Scene) -> tuple[float | None, float | None]:
+    """(startTimeCode, timeCodesPerSecond) of a USD mesh network's stage, each None where the stage does not author
+    it (or the network is not a USD mesh)."""
+    from ..cloth.mesh_io import USD_SUFFIXES
+
+    net = sc.network
+    if net["builder"] != "mesh" or Path(net["mesh"]).suffix.lower() not in USD_SUFFIXES:
+        return None, None
+    from ..io.usd_read import open_stage
+
+    try:
+        stage = open_stage(sc._path(net["mesh"]))
+    except (OSError, ValueError) as exc:
+        raise SceneError(f"{sc.source}: [network].mesh = {net['mesh']!r}: {exc}") from exc
+    authored = stage.HasAuthoredMetadata
+    start = float(stage.GetStartTimeCode()) if authored("startTimeCode") else None
+    fps = float(stage.GetTimeCodesPerSecond()) if authored("timeCodesPerSecond") else None
+    return start, fps
+
+
+def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callback, overwrite, start: float) -> dict:
     from ..io.usd import UsdExporter  # lazy: usd-core is only needed to write
 
     model, solver, sim = sc.build(device)
@@ -129,6 +159,8 @@ def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callbac
         vertex_index=vertex_index,
         material=o["material"],
         colliders=shown,
+        velocities=o["velocities"],
+        start_time_code=start,
     )
     exporters = [exporter]
     if o["override"]:
@@ -141,6 +173,8 @@ def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callbac
                 mode="override",
                 fps=sc.run["fps"],
                 overwrite=overwrite,
+                velocities=o["velocities"],
+                start_time_code=start,
             )
         )
 
@@ -172,6 +206,8 @@ def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callbac
         usd=str(exporter.path),
         override=str(exporters[1].path) if o["override"] else None,
         frames=n_frames,
+        start_time_code=start,
+        fps=sc.run["fps"],
         simulated_s=sim.time,
         dt=sim.dt,
         substeps=sim.substeps,
