@@ -3,13 +3,15 @@
 - :func:`atomic_write` (and :func:`write_text`, :func:`write_json`) writes through a temporary name
   ``.<name>.tmp-<pid>-<tag>`` beside the target and renames it into place. Without ``overwrite`` the rename cannot
   replace a file (a hard link is made, which fails if the name exists), so a file that appeared during the run is
-  kept and ``FileExistsError`` is raised.
+  kept and ``FileExistsError`` is raised. The temporary is flushed to the disk (``fsync``) before the rename and
+  the folder after it, so that neither a kill nor a power cut publishes a half-written file.
 - :class:`OutputFolder` (a context manager) creates the folder, checks that it is writable and takes its lock
   (``.warpnet.lock``, an advisory ``flock``): a second run into the same folder fails at once with
   :class:`OutputFolderBusy` naming the other process. On entry it removes the temporaries left by runs that died
-  (their process id is in the name and no longer alive) and reports them; while inside, SIGTERM and SIGHUP raise
-  :class:`Terminated` (SIGINT raises ``KeyboardInterrupt`` as usual), so the writers' cleanup runs and every
-  temporary is removed before the process exits.
+  (their process id is in the name and no longer alive) and reports them, puts back what a killed commit had
+  moved aside, and takes over a lock file left by a dead run where ``flock`` is missing; while inside, SIGTERM and
+  SIGHUP raise :class:`Terminated` (SIGINT raises ``KeyboardInterrupt`` as usual), so the writers' cleanup runs and
+  every temporary is removed before the process exits.
 - :func:`inside` resolves a relative output path from a scene file and rejects one that would leave the folder.
 """
 
@@ -22,6 +24,7 @@ import re
 import shutil
 import signal
 import threading
+import time
 import uuid
 import warnings
 from collections.abc import Callable
@@ -84,6 +87,33 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
+def sync_tree(path: str | os.PathLike) -> None:
+    """Flush a file, or every file of a folder and the folder, to the disk (``fsync``): what a rename is about to
+    publish must be on the disk before the rename is, or a power cut could publish an empty file."""
+    p = Path(path)
+    if p.is_dir() and not p.is_symlink():
+        for sub in sorted(p.iterdir()):
+            sync_tree(sub)
+        sync_dir(p)
+    elif p.is_file():
+        with contextlib.suppress(OSError):
+            fd = os.open(p, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+def sync_dir(path: str | os.PathLike) -> None:
+    """``fsync`` a folder, so that the renames in it reach the disk (a no-op where folders cannot be opened)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
 def commit(tmp: str | os.PathLike, path: str | os.PathLike, *, overwrite: bool = False) -> None:
     """Rename ``tmp`` to ``path``; without ``overwrite`` never replace an existing ``path`` (``FileExistsError``)."""
     tmp, path = Path(tmp), Path(path)
@@ -121,7 +151,9 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], *, overw
     _live.add(tmp)
     try:
         write(str(tmp))
+        sync_tree(tmp)
         commit(tmp, path, overwrite=overwrite)
+        sync_dir(path.parent)
     finally:
         _remove(tmp)
         _live.discard(tmp)
@@ -154,6 +186,15 @@ def inside(folder: str | os.PathLike, relative: str, what: str = "output path") 
     return root / rel
 
 
+def _lock_holder(lock: Path) -> int | None:
+    """The process id a lock file names, or None (missing, empty or not a number)."""
+    try:
+        text = lock.read_text().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
 def _alive(pid: int) -> bool:
     if pid == os.getpid():
         return True
@@ -179,16 +220,38 @@ def stale_temporaries(folder: str | os.PathLike) -> tuple[list[Path], list[Path]
     return dead, live
 
 
+def _settle_moved_aside(dead: list[Path]) -> list[tuple[Path, Path]]:
+    """Put back what a killed commit had moved aside (``.<name>.old-<pid>-<tag>``: the clip folder of an
+    overwritten USD file, as warpnet published it before clip generations): while a temporary of the same commit
+    (the same tag) remains, the commit never reached its commit point, so the old content is the last good one and
+    goes back to ``<name>``; otherwise it was superseded and is left to be removed. Returns the (moved aside,
+    restored) pairs."""
+    restored = []
+    for old in dead:
+        m = re.match(r"^\.(.+)\.old-(\d+-[0-9a-f]{8})$", old.name)
+        if not m:
+            continue
+        unfinished = any(f".tmp-{m.group(2)}" in t.name for t in dead if t != old and t.exists())
+        if unfinished:
+            target = old.with_name(m.group(1))
+            _remove(target)  # the new, uncommitted content
+            os.rename(old, target)
+            restored.append((old, target))
+    return restored
+
+
 class OutputFolder:
     """``with OutputFolder(path) as out:`` the folder exists, is writable and is this run's alone.
 
-    Attributes after entry: ``path`` (the folder), ``removed`` (stale temporaries of dead runs that were removed)
-    and ``foreign`` (temporaries of other live processes, left alone).
+    Attributes after entry: ``path`` (the folder), ``removed`` (stale temporaries of dead runs that were removed),
+    ``restored`` ((moved aside, restored) pairs: content a killed commit had moved aside, put back) and ``foreign``
+    (temporaries of other live processes, left alone).
     """
 
     def __init__(self, path: str | os.PathLike, *, signals: bool = True):
         self.path = Path(path)
         self.removed: list[Path] = []
+        self.restored: list[tuple[Path, Path]] = []
         self.foreign: list[Path] = []
         self._signals = signals
         self._fd: int | None = None
@@ -240,7 +303,15 @@ class OutputFolder:
                 try:
                     fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
                 except FileExistsError:
-                    raise self._busy(lock) from None
+                    holder = _lock_holder(lock)
+                    if holder is None or _alive(holder):
+                        raise self._busy(lock) from None
+                    with contextlib.suppress(FileNotFoundError):  # a lock file left by a run that died
+                        lock.unlink()
+                    warnings.warn(
+                        f"{p}: removed the lock of a run that is no longer running (pid {holder})", stacklevel=4
+                    )
+                    continue
             else:
                 fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
                 try:
@@ -264,10 +335,16 @@ class OutputFolder:
         raise OutputFolderBusy(f"{p}: could not take the lock {lock}")
 
     def _busy(self, lock: Path) -> OutputFolderBusy:
-        try:
-            pid = lock.read_text().strip() or "?"
-        except OSError:
-            pid = "?"
+        pid = _lock_holder(lock)
+        if pid is not None and not _alive(pid):  # the holder may not have written its pid yet: look again
+            time.sleep(0.05)
+            pid = _lock_holder(lock)
+        if pid is not None and not _alive(pid):  # flock is held, but not by the run that took it
+            return OutputFolderBusy(
+                f"output folder {lock.parent} is locked by a process that inherited the lock of warpnet run pid "
+                f"{pid}, which is no longer running (a process it started); stop that process or choose another --out"
+            )
+        pid = "?" if pid is None else pid
         return OutputFolderBusy(
             f"output folder {lock.parent} is in use by another warpnet run (pid {pid}); wait "
             "for it to finish or choose another --out"
@@ -284,9 +361,16 @@ class OutputFolder:
     # -- stale temporaries and signals --------------------------------------------------------------------------
     def _clean(self) -> None:
         dead, self.foreign = stale_temporaries(self.path)
+        self.restored = _settle_moved_aside(dead)
+        dead = [t for t in dead if t.exists() or t.is_symlink()]
         for t in dead:
             _remove(t)
         self.removed = dead
+        for old, name in self.restored:
+            warnings.warn(
+                f"{self.path}: restored {name.name} from {old.name} (a run was killed while it replaced it)",
+                stacklevel=3,
+            )
         if dead:
             names = ", ".join(t.name for t in dead[:3]) + (", ..." if len(dead) > 3 else "")
             warnings.warn(
