@@ -11,6 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from hostile_core import ENV, FILE, PY, ROOT, E, Err, Ok, V, X, add, from_mesh, usda, write
 
 FILES_PY = ROOT / "warpnet" / "io" / "files.py"
@@ -145,6 +146,49 @@ def _cli_sigterm(tmp):
     return child.returncode, err, sorted(p.name for p in out.iterdir())
 
 
+def _killed_at_commit(tmp):
+    """A child overwrites a USD result and is SIGKILLed at the commit point (the top file's rename); then the next
+    run into the folder takes it (removing the dead run's temporaries) and writes it again."""
+    import warnings
+
+    from warpnet.io.usd import UsdExporter, read_points
+
+    out, target = tmp / "o", tmp / "o" / "c.usda"
+    code = (
+        "import os, signal, numpy as np\nfrom warpnet.io import usd_files\nfrom warpnet.io.usd import UsdExporter\n"
+        f"x, f, p = np.array({X.tolist()}), np.array([[0, 1, 2], [0, 2, 3]]), {str(target)!r}\n"
+        "def write(shift, overwrite):\n"
+        "    kw = dict(topology_points=x, faces=f, color_by=None, chunk_frames=2, overwrite=overwrite)\n"
+        "    with UsdExporter(p, **kw) as ex:\n"
+        "        for k in range(5): ex.write_frame(x + shift + 0.01 * k)\n"
+        "write(0.0, False)\nreal = usd_files.commit\n"
+        "def commit(tmp, path, **kw):\n"
+        "    if str(path) == p: os.kill(os.getpid(), signal.SIGKILL)\n"
+        "    return real(tmp, path, **kw)\n"
+        "usd_files.commit = commit\nwrite(1.0, True)\n"
+    )
+    out.mkdir()
+    rc = subprocess.run([*PY, code], env=ENV, capture_output=True).returncode
+    old = np.stack([X + 0.01 * k for k in range(5)])
+    seen = read_points(target)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        with _files().OutputFolder(out, signals=False):
+            kept = read_points(target)
+            with UsdExporter(target, topology_points=X, faces=[[0, 1, 2]], color_by=None, overwrite=True) as ex:
+                ex.write_frame(X + 2.0)
+    again = read_points(target)
+    names = sorted(p.name for p in out.iterdir())
+    return rc, np.allclose(seen, old), np.allclose(kept, old), np.allclose(again, X + 2.0), names, len(w)
+
+
+add(
+    G,
+    "SIGKILL at the commit point of an overwrite",
+    _killed_at_commit,
+    Ok(lambda r: r[0] == -signal.SIGKILL and all(r[1:4]) and r[4] == ["c.usda", "c.usda.clips"] and r[5] == 1),
+    slow=True,
+)
 add(G, "a file appears during the write", _appears_during_write, Ok(_exists_kept))
 add(G, "a USD file appears during the export", _usd_appears, Ok(_exists_kept))
 add(

@@ -280,3 +280,83 @@ add(
     _sheet_state_without_terms,
     Err((V,), r"state.terms\['membrane'\] missing, this model needs"),
 )
+
+# -- statics and stability ----------------------------------------------------------------------------------------
+G = "statics and stability"
+
+
+def _static(m=None, **kw):
+    import warpnet
+
+    return warpnet.solve_static(m if m is not None else chain(4, gravity=(0.0, 0.0, -9.81)), **kw)
+
+
+def _limit(m, **kw):
+    from warpnet.core.stability import critical_time_step
+
+    return critical_time_step(m, **kw)
+
+
+def _empty():
+    import warpnet
+
+    return warpnet.Model(np.zeros((0, 3)), np.zeros((0, 2), int), masses=1.0, edge_stiffness=1.0, device="cpu")
+
+
+SS = r"^solve_static: "
+for label, kw, pat in [
+    ("max_iterations = 2.5", dict(max_iterations=2.5), SS + r"max_iterations = 2.5: expected an integer"),
+    ("max_iterations = True", dict(max_iterations=True), SS + r"max_iterations = True: expected an integer"),
+    ("max_iterations = 0", dict(max_iterations=0), SS + r"max_iterations = 0: must be >= 1"),
+    ("load_steps = '3'", dict(load_steps="3"), SS + r"load_steps = '3': expected an integer"),
+    ("tol = nan", dict(tol=NAN), SS + r"tol = nan: must be finite and > 0"),
+    ("verbose = 'yes'", dict(verbose="yes"), SS + r"verbose = 'yes': expected True or False"),
+]:
+    add(G, f"solve_static({label})", lambda tmp, kw=kw: _static(**kw), Err((V,), pat))
+add(
+    G,
+    "solve_static: no held node under gravity",
+    lambda tmp: _static(chain(4, pinned=[], gravity=(0.0, 0.0, -9.81))),
+    Err((V,), SS + r"no node is pinned or driven: under a net load of \[0.0, 0.0, -49.05.*\] N .* no static equil"),
+)
+add(
+    G,
+    "solve_static: a part with no held node",
+    lambda tmp: _static(chain(4, edges=np.array([[0, 1], [2, 3], [3, 4]]), gravity=(0.0, 0.0, -9.81))),
+    Err((V,), SS + r"nodes \[2, 3, 4\] \(3 of them\) form a part .* holds no pinned or driven node"),
+)
+add(
+    G,
+    "solve_static: singular tangent (zero stiffness)",
+    lambda tmp: _static(chain(4, edge_stiffness=0.0, elbows="none", gravity=(0.0, 0.0, -9.81))),
+    Err(
+        (__import__("warpnet").core.equilibrium.StaticSolveError,),
+        SS + r"the tangent stiffness is singular at iteration 1 .*: free node 1 has stiffness in 0 of 3 directions",
+    ),
+)
+add(
+    G,
+    "solve_static: free and unloaded (legitimate)",
+    lambda tmp: _static(chain(4, pinned=[], gravity=(0.0, 0.0, 0.0))).positions.numpy(),
+    Ok(lambda x: np.allclose(x, chain(4).initial_positions)),
+)
+add(G, "critical_time_step: empty model", lambda tmp: _limit(_empty()), Ok(lambda r: r == INF))
+add(G, "critical_time_step: empty model, exact", lambda tmp: _limit(_empty(), exact=True), Ok(lambda r: r == INF))
+add(
+    G,
+    "critical_time_step: fully pinned, exact",
+    lambda tmp: _limit(chain(3, pinned=[0, 1, 2, 3]), exact=True),
+    Ok(lambda r: r == INF),
+)
+add(
+    G,
+    "critical_time_step: one edge, exact = closed form",
+    lambda tmp: _limit(chain(1, edge_stiffness=4.0, masses=1.0), exact=True),
+    Ok(lambda r: abs(r - 2.0 / np.sqrt(4.0)) < 1e-6),
+)
+add(
+    G,
+    "critical_time_step(exact='no')",
+    lambda tmp: _limit(chain(3), exact="no"),
+    Err((V,), r"^critical_time_step: exact = 'no': expected True or False"),
+)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .checks import count, real
 from .statics import internal_forces
 
 
@@ -182,7 +183,10 @@ def _solve_linear(br, bc, blocks, rhs: np.ndarray, tol: float) -> tuple[np.ndarr
     )
     diag = blocks[br == bc]
     order = np.argsort(br[br == bc])
-    inv = np.linalg.inv(diag[order])
+    try:
+        inv = np.linalg.inv(diag[order])
+    except np.linalg.LinAlgError:
+        raise SingularTangent(_singular_block(diag[order])) from None
     pre = bsr_from_triplets(
         nf,
         nf,
@@ -212,14 +216,17 @@ def solve_static(
         verbose: print |R| at every iteration.
 
     Returns a State at the equilibrium positions, V = 0, its T, M and sheet-term states belonging to them.
-    Raises :class:`StaticSolveError` naming the iterations and the residual if it does not converge.
+    Raises ``ValueError`` before iterating for bad arguments and for a part of the network that holds no pinned
+    or driven node while its loads do not balance (a free body under gravity has no static equilibrium);
+    :class:`StaticSolveError` naming the iterations and the residual if it does not converge, or the free node
+    whose tangent block is singular (no stiffness in some direction: a zero-stiffness edge, a straight chain
+    without bending loaded across it).
     """
-    if not (tol > 0) or not np.isfinite(tol):
-        raise ValueError(f"tol = {tol!r}: must be a positive relative residual")
-    if int(max_iterations) < 1:
-        raise ValueError(f"max_iterations = {max_iterations!r}: must be >= 1")
-    if int(load_steps) < 1:
-        raise ValueError(f"load_steps = {load_steps!r}: must be >= 1")
+    tol = real("solve_static: tol", tol, minimum=0.0, strict=True, device=False)
+    max_iterations = count("solve_static: max_iterations", max_iterations, minimum=1)
+    load_steps = count("solve_static: load_steps", load_steps, minimum=1)
+    if not isinstance(verbose, (bool, np.bool_)):
+        raise ValueError(f"solve_static: verbose = {verbose!r}: expected True or False")
     given = state
     state = state if state is not None else model.state()
     model.check_state(state)
@@ -232,6 +239,7 @@ def solve_static(
     target = tol * scale if scale > 0 else tol
     span = float(np.ptp(x, axis=0).max()) or 1.0
     adjacency = node_graph(model)
+    _check_held(model, adjacency, f_ext)
     color = color_nodes(adjacency, free)
 
     def resid(xx, lam):
@@ -254,7 +262,14 @@ def solve_static(
             it, k = it + 1, k + 1
             if tangent is None:  # modified Newton: the tangent is kept while |R| falls fast enough
                 tangent = tangent_stiffness(model, xs, free, adjacency, color, tension_offset=t_off)
-            du = _solve_linear(*tangent, r, 1e-10)[0]
+            try:
+                du = _solve_linear(*tangent, r, 1e-10)[0]
+            except SingularTangent as exc:
+                raise StaticSolveError(
+                    f"solve_static: the tangent stiffness is singular at iteration {it} (load factor {goal:.4g}): "
+                    f"free node {free[exc.block]} {exc.why}; hold it, give it stiffness (edges, elbows, bending) "
+                    "or start from a deflected state"
+                ) from None
             # Full Newton steps within a trust radius (a rotation taken along its tangent stretches the membrane at
             # second order, so |R| may grow for a step before it falls quadratically); the radius shrinks when a
             # step makes |R| blow up or not finite.
@@ -287,6 +302,54 @@ def solve_static(
             )
         dlam *= 0.5
     return _state_at(model, state, x)
+
+
+class SingularTangent(ArithmeticError):
+    """A diagonal block of the tangent has no inverse; ``block`` is its free-node index."""
+
+    def __init__(self, found: tuple[int, str]):
+        super().__init__(found[1])
+        self.block, self.why = found
+
+
+def _singular_block(diag: np.ndarray) -> tuple[int, str]:
+    """(index, description) of the first 3x3 diagonal block of the tangent that cannot be inverted."""
+    eig = np.linalg.eigvalsh(0.5 * (diag + np.transpose(diag, (0, 2, 1))))
+    top = max(float(np.abs(eig).max(initial=0.0)), np.finfo(float).tiny)
+    rank = (np.abs(eig) > 1e-12 * top).sum(axis=1)
+    k = int(np.argmin(rank)) if rank.min() < 3 else int(np.argmin(np.abs(eig).min(axis=1)))
+    return k, f"has stiffness in {int(rank[k])} of 3 directions"
+
+
+def _check_held(model, adjacency: list[np.ndarray], f_ext: np.ndarray) -> None:
+    """``ValueError`` if a connected part of the network holds no pinned or driven node while its loads do not
+    balance: a free body under a net force has no static equilibrium (it accelerates)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = model.node_count
+    rows = np.repeat(np.arange(n), [len(a) for a in adjacency])
+    graph = coo_matrix((np.ones(len(rows)), (rows, np.concatenate(adjacency))), shape=(n, n))
+    parts, label = connected_components(graph, directed=False)
+    held = np.bincount(label, weights=model.fixed.astype(float), minlength=parts) > 0
+    net = np.stack([np.bincount(label, weights=f_ext[:, c], minlength=parts) for c in range(3)], axis=1)
+    size = np.bincount(label, weights=np.linalg.norm(f_ext, axis=1), minlength=parts)
+    loose = np.flatnonzero(~held & (np.linalg.norm(net, axis=1) > 1e-9 * np.maximum(size, 1e-300)))
+    if not len(loose):
+        return
+    k = loose[0]
+    load = f"a net load of {np.round(net[k], 6).tolist()} N (gravity and nodal forces)"
+    if parts == 1:
+        raise ValueError(
+            f"solve_static: no node is pinned or driven: under {load} the network is free and has no static "
+            "equilibrium (it falls); pin or drive at least one node"
+        )
+    nodes = np.flatnonzero(label == k)
+    raise ValueError(
+        f"solve_static: nodes {nodes[:5].tolist()}{' ...' if len(nodes) > 5 else ''} ({len(nodes)} of them) form a "
+        f"part of the network that holds no pinned or driven node; under {load} it has no static equilibrium (it "
+        "falls); pin or drive a node of it"
+    )
 
 
 def _state_at(model, state, x: np.ndarray):
