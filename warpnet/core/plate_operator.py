@@ -1,5 +1,13 @@
 """The plate-bending stencil of a triangle mesh (:func:`plate_operator`), built once from the rest geometry in float64:
-per triangle, the coefficients c_Tk of S_T = sum_k c_Tk (n_T . (x_k - x_T0)) (see :mod:`warpnet.core.plate`)."""
+per triangle, the coefficients c_Tk of S_T = sum_k c_Tk (n_T . (x_k - x_T0)) (see :mod:`warpnet.core.plate`).
+
+Everything is vectorised over edges and triangles, in chunks of ``CHUNK`` rows (a 1024^2 sheet in bounded memory).
+The weighted least-squares fits of the edge slopes are solved by their normal equations on coordinates scaled by
+the edge length (a vectorised Cholesky factorisation of the 6 x 6 or 3 x 3 Gram matrix, whose conditioning is then
+that of the stencil's shape, not of its size); a fit that this cannot settle to rounding (its estimated condition
+number above ``COND_MAX``, or its singular-value ratio within the estimate's factor of a threshold) is solved by SVD
+as NumPy's ``pinv`` does, so both give the pseudo-inverse's weights to about 1e-13 of their size.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +20,20 @@ SLOPE_BOUND = 4.0
 stencil is widened to the 2-ring. A grid's 1-ring stencils have at most 2.7 and its widened (boundary) ones 4.0; a
 free edge of an irregular mesh can reach 1e3-1e4 (weights of a fit that can hardly tell v from v^2), which makes
 its nodes 1e3-1e5 times stiffer in bending than the median node (docs/cloth_model.md, "Free edges")."""
+
+SV_RATIO = 1e-8
+"""The quadratic fit is used while the smallest singular value of its weighted design matrix (in metres) exceeds
+SV_RATIO times the largest; otherwise the edge takes a plane fit and is widened."""
+RCOND = 1e-10
+"""Relative cut-off of small singular values in the fits (``numpy.linalg.pinv``'s rcond)."""
+COND_MAX = 1e4
+"""Largest estimated condition number (trace of the scaled Gram matrix times the trace of its inverse) of a fit
+solved by its normal equations; above it, by SVD."""
+CHUNK = 1 << 15
+"""Edges or triangles handled at once."""
+
+# the monomials c u^p v^q of the quadratic fit, in order 1, u, v, u^2/2, u v, v^2/2 (the slope dw/dnu is the v one)
+_MONOMIALS = ((0, 0, 1.0), (1, 0, 1.0), (0, 1, 1.0), (2, 0, 0.5), (1, 1, 1.0), (0, 2, 0.5))
 
 
 def plate_operator(positions, triangles, directions, fixed=None):
@@ -43,7 +65,8 @@ def plate_operator(positions, triangles, directions, fixed=None):
     # edges of slot i (opposite vertex i): from v_{i+1} to v_{i+2}
     ends = np.stack([tri[:, [1, 2]], tri[:, [2, 0]], tri[:, [0, 1]]], axis=1)  # (f, 3, 2)
     und = np.sort(ends.reshape(-1, 2), axis=1)
-    edges, inv = np.unique(und, axis=0, return_inverse=True)
+    key, inv = np.unique(und[:, 0] * n + und[:, 1], return_inverse=True)  # the edges sorted by (a, b)
+    edges = np.column_stack([key // n, key % n])
     inv = inv.reshape(f, 3)
     _check_manifold(ends, edges, inv)
     ne = len(edges)
@@ -51,57 +74,43 @@ def plate_operator(positions, triangles, directions, fixed=None):
     a, b = edges[:, 0], edges[:, 1]
     ell = np.linalg.norm(x[b] - x[a], axis=1)
     t = (x[b] - x[a]) / ell[:, None]
-    en = np.zeros((ne, 3))
-    np.add.at(en, inv.reshape(-1), np.repeat(nhat, 3, axis=0))
+    en = _scatter_rows(inv.reshape(-1), np.repeat(nhat, 3, axis=0), ne)
     en /= np.linalg.norm(en, axis=1, keepdims=True)
     nu = np.cross(en, t)
     nu /= np.linalg.norm(nu, axis=1, keepdims=True)
     # stencils: 1-rings of a and b, padded with -1
-    sten = _edge_stencils(edges, n)
+    sten, ring = _edge_stencils(edges, n)
     held = (fixed[a] & fixed[b])[:, None] & (sten >= 0)
     held &= fixed[np.maximum(sten, 0)]
-    alpha, singular = _normal_slope_weights(x, edges, sten, t, nu, ell, held)  # (ne, K): dw/dnu at the midpoint
+    alpha = np.zeros(sten.shape)  # (ne, K): dw/dnu at the midpoint
+    singular = np.zeros(ne, dtype=bool)
+    for s in range(0, ne, CHUNK):
+        c = slice(s, s + CHUNK)
+        alpha[c], singular[c] = _normal_slope_weights(x, edges[c], sten[c], t[c], nu[c], ell[c], held[c])
     # an ill-conditioned fit (a free edge's one-sided stencil whose inner nodes lie at nearly one distance from it)
     # has weights far above a regular one's; widen it too (docs/cloth_model.md, "Free edges")
     singular |= (ell * np.abs(alpha).sum(axis=1) > SLOPE_BOUND) & (held.sum(axis=1) < 3)
+    narrow = sten.shape[1]
     if singular.any():  # too few nodes around (a corner) or ill-conditioned: widen to the 1-rings of their nodes
-        sten, alpha, held = _widen(x, edges, sten, alpha, held, singular, t, nu, ell)
-    # gradient vectors gamma_k of g_e = sum_k gamma_k w_k: tangential (w_b - w_a)/l t plus alpha_k nu
-    k_max = sten.shape[1]
-    g_nodes = np.concatenate([sten, a[:, None], b[:, None]], axis=1)  # (ne, K + 2)
-    g_vec = np.concatenate(
-        [alpha[:, :, None] * nu[:, None, :], (-t / ell[:, None])[:, None, :], (t / ell[:, None])[:, None, :]], axis=1
-    )
+        sten, alpha = _widen(x, edges, sten, alpha, ring, singular, t, nu, ell)
     # material frame of each triangle
     e1, e2 = material_frame(np.asarray(directions, dtype=np.float64).reshape(f, 3), nhat)
     area = 0.5 * area2
-    rows, nodes, coefs = [], [], []
-    for i in range(3):
-        p, q = tri[:, (i + 1) % 3], tri[:, (i + 2) % 3]
-        li = np.linalg.norm(x[q] - x[p], axis=1)
-        o = np.cross(x[q] - x[p], nhat)
-        o /= np.linalg.norm(o, axis=1, keepdims=True)
-        o1, o2 = np.einsum("ij,ij->i", o, e1), np.einsum("ij,ij->i", o, e2)
-        gv = g_vec[inv[:, i]]  # (f, K + 2, 3)
-        g1, g2 = np.einsum("fkj,fj->fk", gv, e1), np.einsum("fkj,fj->fk", gv, e2)
-        w = (li / area)[:, None]
-        c = np.stack(
-            [w * g1 * o1[:, None], w * g2 * o2[:, None], w * 0.5 * (g1 * o2[:, None] + g2 * o1[:, None])], axis=-1
-        )
-        rows.append(np.repeat(np.arange(f), k_max + 2))
-        nodes.append(g_nodes[inv[:, i]].reshape(-1))
-        coefs.append(c.reshape(-1, 3))
-    rows, nodes, coefs = np.concatenate(rows), np.concatenate(nodes), np.concatenate(coefs)
-    live = nodes >= 0
-    rows, nodes, coefs = rows[live], nodes[live], coefs[live]
-    key = rows * n + nodes
-    uniq, where = np.unique(key, return_inverse=True)
-    coef = np.zeros((len(uniq), 3))
-    for c in range(3):
-        coef[:, c] = np.bincount(where, weights=coefs[:, c], minlength=len(uniq))
-    urow, unode = uniq // n, uniq % n
-    has_free = np.zeros(f, dtype=bool)
-    np.logical_or.at(has_free, urow, ~fixed[unode])
+    # the triangles of widened edges apart, so that the others' arrays keep the 1-ring width
+    wide = singular[inv].any(axis=1)
+    parts = []
+    for group, width in ((np.flatnonzero(~wide), narrow), (np.flatnonzero(wide), sten.shape[1])):
+        stencils = (edges, sten[:, :width], alpha[:, :width], t, nu, ell)
+        for s in range(0, len(group), CHUNK):
+            c = group[s : s + CHUNK]
+            row, node, cf = _triangle_stencils(x, tri[c], (nhat[c], e1[c], e2[c], area[c]), inv[c], stencils, n)
+            parts.append((c[row], node, cf))
+    urow = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
+    order = np.argsort(urow, kind="stable")  # by triangle, each one's nodes in order
+    urow = urow[order]
+    unode = np.concatenate([p[1] for p in parts])[order] if parts else np.zeros(0, np.int64)
+    coef = np.concatenate([p[2] for p in parts])[order] if parts else np.zeros((0, 3))
+    has_free = np.bincount(urow, weights=(~fixed[unode]).astype(np.float64), minlength=f) > 0
     kept = np.flatnonzero(has_free)
     sel = has_free[urow]
     urow, unode, coef = urow[sel], unode[sel], coef[sel]
@@ -110,6 +119,57 @@ def plate_operator(positions, triangles, directions, fixed=None):
     counts = np.bincount(remap[urow], minlength=len(kept))
     start = np.concatenate([[0], np.cumsum(counts)])
     return start, unode, coef, area[kept], kept
+
+
+def _scatter_rows(idx: np.ndarray, val: np.ndarray, size: int) -> np.ndarray:
+    """The rows of ``val`` (k, c) summed into (size, c) at ``idx`` (k,), in the order of ``idx``."""
+    return np.stack([np.bincount(idx, weights=val[:, j], minlength=size) for j in range(val.shape[1])], axis=1)
+
+
+def _triangle_stencils(x, tri, frames, inv, stencils, n):
+    """(row, node, coef) of the stencils of the triangles ``tri`` (rows local, sorted by row then node): the
+    divergence theorem S_T = (1/A_T) sum_i l_i sym(g_i (x) o_i), g_i the gradient of edge i of T,
+    g = sum_k alpha_k w_k nu + (w_b - w_a)/l t, o_i its outward normal; a node's contributions summed.
+    ``frames`` = (unit normal, E1, E2, area) of the triangles, ``inv`` (m, 3) their edges, ``stencils`` = (edges,
+    stencil nodes, alpha, t, nu, l) of all edges."""
+    nhat, e1, e2, area = frames
+    edges, sten, alpha, t, nu, ell = stencils
+    m = len(tri)
+    nodes, vals = [], []
+    for i in range(3):
+        p, q = tri[:, (i + 1) % 3], tri[:, (i + 2) % 3]
+        li = np.linalg.norm(x[q] - x[p], axis=1)
+        o = np.cross(x[q] - x[p], nhat)
+        o /= np.linalg.norm(o, axis=1, keepdims=True)
+        o1, o2 = np.einsum("ij,ij->i", o, e1), np.einsum("ij,ij->i", o, e2)
+        e = inv[:, i]
+        w = li / area
+        beta = _sym(nu[e], e1, e2, o1, o2, w)  # per unit alpha_k: the stencil's slope part along nu
+        gamma = _sym(t[e] / ell[e, None], e1, e2, o1, o2, w)  # the tangential part (w_b - w_a)/l t, per unit w_b
+        nodes += [sten[e], edges[e]]
+        vals += [alpha[e][:, :, None] * beta[:, None, :], np.stack([-gamma, gamma], axis=1)]
+    nodes = np.concatenate(nodes, axis=1)  # (m, 3 (K + 2)): per slot its stencil, then its two ends
+    vals = np.concatenate(vals, axis=1)
+    nodes = np.where(nodes >= 0, nodes, n)  # padding sorts last
+    order = np.argsort(nodes, axis=1, kind="stable")  # stable: each node's terms summed in slot order
+    nodes = np.take_along_axis(nodes, order, axis=1)
+    vals = np.take_along_axis(vals, order[:, :, None], axis=1)
+    first = np.ones(nodes.shape, dtype=bool)
+    first[:, 1:] = nodes[:, 1:] != nodes[:, :-1]
+    live = (nodes < n).reshape(-1)
+    first = first.reshape(-1)[live]
+    row = np.repeat(np.arange(m), nodes.shape[1])[live][first]
+    node = nodes.reshape(-1)[live][first]
+    if not len(node):
+        return row, node, np.zeros((0, 3))
+    coef = np.add.reduceat(vals.reshape(-1, 3)[live], np.flatnonzero(first), axis=0)
+    return row, node, coef
+
+
+def _sym(g, e1, e2, o1, o2, w):
+    """The Voigt (S11, S22, S12) of w sym(g (x) o) in the frame (E1, E2), o given by its parts (o1, o2)."""
+    g1, g2 = np.einsum("ij,ij->i", g, e1), np.einsum("ij,ij->i", g, e2)
+    return w[:, None] * np.column_stack([g1 * o1, g2 * o2, 0.5 * (g1 * o2 + g2 * o1)])
 
 
 def _check_manifold(ends, edges, inv) -> None:
@@ -128,8 +188,26 @@ def _check_manifold(ends, edges, inv) -> None:
         )
 
 
-def _edge_stencils(edges: np.ndarray, n: int) -> np.ndarray:
-    """(ne, K) node indices of the 1-rings of each edge's two ends (both ends included), padded with -1."""
+def _row_union(cand: np.ndarray, descending: bool) -> np.ndarray:
+    """The distinct non-negative entries of each row of ``cand`` (r, c), sorted, padded with -1 at the end."""
+    both = np.sort(cand, axis=1)
+    dup = np.zeros(both.shape, dtype=bool)
+    dup[:, 1:] = both[:, 1:] == both[:, :-1]
+    both[dup] = -1
+    both = -np.sort(-both, axis=1)  # valid first (descending), padding last
+    width = int((both >= 0).sum(axis=1).max()) if len(both) else 0
+    both = both[:, :width]
+    if not descending:
+        cnt = (both >= 0).sum(axis=1)
+        col = np.arange(width)[None, :]
+        src = np.where(col < cnt[:, None], cnt[:, None] - 1 - col, col)  # reverse the valid part of each row
+        both = np.take_along_axis(both, src, axis=1)
+    return both
+
+
+def _edge_stencils(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(ne, K) node indices of the 1-rings of each edge's two ends (both ends included), padded with -1, and the
+    (n, dmax) neighbours of every node, padded with -1."""
     pairs = np.concatenate([edges, edges[:, ::-1]])
     order = np.argsort(pairs[:, 0], kind="stable")
     pairs = pairs[order]
@@ -140,65 +218,135 @@ def _edge_stencils(edges: np.ndarray, n: int) -> np.ndarray:
     col = np.arange(len(pairs)) - start[pairs[:, 0]]
     ring[pairs[:, 0], col] = pairs[:, 1]
     both = np.concatenate([ring[edges[:, 0]], ring[edges[:, 1]]], axis=1)
-    both = np.sort(both, axis=1)
-    dup = np.zeros_like(both, dtype=bool)
-    dup[:, 1:] = both[:, 1:] == both[:, :-1]
-    both[dup] = -1
-    both = -np.sort(-both, axis=1)  # valid first, padding last
-    width = int((both >= 0).sum(axis=1).max())
-    return both[:, :width]
+    return _row_union(both, descending=True), ring
 
 
-def _normal_slope_weights(x, edges, sten, t, nu, ell, held) -> np.ndarray:
-    """Weights alpha (ne, K) with sum_k alpha_k w_k = dw/dnu at the edge midpoint, exact for quadratic w.
+def _normal_slope_weights(x, edges, sten, t, nu, ell, held) -> tuple[np.ndarray, np.ndarray]:
+    """Weights alpha (ne, K) with sum_k alpha_k w_k = dw/dnu at the edge midpoint, exact for quadratic w, and
+    the edges whose quadratic fit is singular.
 
     Weighted least squares over the stencil (weight 1 / (1 + (r/l)^2)); an edge with both ends held fits a plane
-    through its held stencil nodes only. Falls back to a plane fit where the quadratic fit is singular.
+    through its held stencil nodes only. Falls back to a plane fit where the quadratic fit is singular (its
+    design's singular values spread by more than 1 / ``SV_RATIO``).
     """
     valid = sten >= 0
     mid = 0.5 * (x[edges[:, 0]] + x[edges[:, 1]])
     d = x[np.maximum(sten, 0)] - mid[:, None, :]
     u, v = np.einsum("ekj,ej->ek", d, t), np.einsum("ekj,ej->ek", d, nu)
-    r2 = (u * u + v * v) / (ell * ell)[:, None]
-    quad = np.stack([np.ones_like(u), u, v, 0.5 * u * u, u * v, 0.5 * v * v], axis=-1)
+    wgt = 1.0 / (1.0 + (u * u + v * v) / (ell * ell)[:, None])
     alpha = np.zeros(sten.shape)
     singular = np.zeros(len(sten), dtype=bool)
     use_held = held.sum(axis=1) >= 3
-    for cols, mask_w in ((6, valid & ~use_held[:, None]), (3, held & use_held[:, None])):
-        wgt = np.where(mask_w, 1.0 / (1.0 + r2), 0.0)
-        sw = np.sqrt(wgt)[:, :, None]
-        a_mat = quad[:, :, :cols] * sw
-        slope = np.linalg.pinv(a_mat, rcond=1e-10)[:, 2, :]  # the coefficient of v: dw/dnu at the midpoint
-        if cols == 6:
-            sv = np.linalg.svd(a_mat, compute_uv=False)
-            ok = sv[:, -1] > 1e-8 * sv[:, 0]
-            plane = np.linalg.pinv(quad[:, :, :3] * sw, rcond=1e-10)[:, 2, :]
-            slope = np.where(ok[:, None], slope, plane)
-            singular = mask_w.any(axis=1) & ~ok
-        rows = mask_w.any(axis=1)
-        alpha[rows] = (slope * sw[:, :, 0])[rows]
+    rows = np.flatnonzero(valid.any(axis=1) & ~use_held)  # the quadratic fit over the whole stencil
+    if len(rows):
+        w = np.where(valid[rows], wgt[rows], 0.0)
+        slope, ok = _fit(u[rows], v[rows], ell[rows], w, 6, SV_RATIO)
+        if not ok.all():  # a plane instead
+            flat = np.flatnonzero(~ok)
+            slope[flat] = _fit(u[rows[flat]], v[rows[flat]], ell[rows[flat]], w[flat], 3, RCOND)[0]
+        alpha[rows], singular[rows] = slope, ~ok
+    rows = np.flatnonzero(use_held)  # a plane through the held nodes
+    if len(rows):
+        w = np.where(held[rows], wgt[rows], 0.0)
+        alpha[rows] = _fit(u[rows], v[rows], ell[rows], w, 3, RCOND)[0]
     return alpha, singular
 
 
-def _widen(x, edges, sten, alpha, held, singular, t, nu, ell):
+def _fit(u, v, ell, w, cols: int, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Row 2 (the v coefficient) of pinv(A) sqrt(W), A = sqrt(W) Q the weighted design of the first ``cols``
+    monomials at the stencil coordinates u, v (m, K) [m], weights w (m, K) (0 off the stencil), pinv's cut-off
+    ``RCOND``: (weights (m, K) [1/m], full (m,): the singular values of A spread by less than 1 / ``ratio``).
+
+    The normal equations of the design in coordinates scaled by l where they settle both to rounding
+    (:func:`_scaled_fit`), SVD elsewhere."""
+    slope, settled = _scaled_fit(u / ell[:, None], v / ell[:, None], ell, w, cols, ratio)
+    slope /= ell[:, None]
+    full = settled.copy()
+    rest = np.flatnonzero(~settled)
+    if len(rest):
+        sw = np.sqrt(w[rest])[:, :, None]
+        ur, vr = u[rest], v[rest]
+        q = np.stack([c * ur**p * vr**e for p, e, c in _MONOMIALS[:cols]], axis=-1) * sw
+        slope[rest] = np.linalg.pinv(q, rcond=RCOND)[:, 2, :] * sw[:, :, 0]
+        sv = np.linalg.svd(q, compute_uv=False)
+        full[rest] = sv[:, -1] > ratio * sv[:, 0]
+    return slope, full
+
+
+def _scaled_fit(us, vs, ell, w, cols: int, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """The normal-equation weights of :func:`_fit` in scaled coordinates us = u/l, vs = v/l (the slope per unit
+    of l) and where they settle the fit: the Cholesky factorisation of G = Q^T W Q went through, its estimated
+    condition number tr(G) tr(G^-1) is below ``COND_MAX`` (the weights then within about COND_MAX eps of the
+    pseudo-inverse's) and the singular values of the unscaled design (Gram matrix D G D, D = diag(l^(p+q))) spread
+    by less than 1 / ``ratio`` for sure: sigma_max^2 lies in [max diag, trace] of D G D, 1/sigma_min^2 in that
+    of D^-1 G^-1 D^-1."""
+    mono = _MONOMIALS[:cols]
+    up = [np.ones_like(us)]
+    vp = [np.ones_like(vs)]
+    for _ in range(4 if cols == 6 else 2):
+        up.append(up[-1] * us)
+        vp.append(vp[-1] * vs)
+    wu = [w * a for a in up]
+    moment = {}
+    for pa, qa, _ in mono:
+        for pb, qb, _ in mono:
+            p, q = pa + pb, qa + qb
+            if (p, q) not in moment:
+                moment[p, q] = np.einsum("mk,mk->m", wu[p], vp[q])
+    g = [[ca * cb * moment[pa + pb, qa + qb] for pb, qb, cb in mono] for pa, qa, ca in mono]
+    low, ok = _cholesky(g)
+    inv = _inverse_rows(low)  # g^-1 [i][j] for j <= i
+    gi = lambda i, j: inv[max(i, j)][min(i, j)]  # noqa: E731
+    tr, tri = sum(g[i][i] for i in range(cols)), sum(gi(i, i) for i in range(cols))
+    ok &= tr * tri < COND_MAX
+    scale = [ell ** (2 * (p + q)) for p, q, _ in mono]  # D^2
+    big = [g[i][i] * scale[i] for i in range(cols)]
+    small = [gi(i, i) / scale[i] for i in range(cols)]
+    lo = 1.0 / (sum(big) * sum(small))  # (sigma_min / sigma_max)^2 >= lo
+    ok &= lo > ratio * ratio * (1.0 + 1e-6)
+    slope = sum((gi(2, j) * c)[:, None] * up[p] * vp[q] for j, (p, q, c) in enumerate(mono)) * w
+    return slope, ok
+
+
+def _cholesky(g: list) -> tuple[list, np.ndarray]:
+    """The lower Cholesky factor L[i][j] (j <= i) of the SPD matrices g[i][j] (each an (m,) array) and where it
+    went through (every pivot above 1e-12 of its diagonal entry; elsewhere L is finite but meaningless)."""
+    c = len(g)
+    low = [[None] * (i + 1) for i in range(c)]
+    ok = np.ones(len(g[0][0]), dtype=bool)
+    for j in range(c):
+        s = g[j][j] - sum(low[j][k] * low[j][k] for k in range(j))
+        good = s > 1e-12 * g[j][j]
+        ok &= good
+        low[j][j] = np.sqrt(np.where(good, s, 1.0))
+        for i in range(j + 1, c):
+            low[i][j] = (g[i][j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+    return low, ok
+
+
+def _inverse_rows(low: list) -> list:
+    """(L L^T)^-1 [i][j], j <= i, from the lower factor L (lists of (m,) arrays)."""
+    c = len(low)
+    m = [[None] * (i + 1) for i in range(c)]  # M = L^-1, lower triangular
+    for i in range(c):
+        m[i][i] = 1.0 / low[i][i]
+        for j in range(i):
+            m[i][j] = -sum(low[i][k] * m[k][j] for k in range(j, i)) / low[i][i]
+    return [[sum(m[k][i] * m[k][j] for k in range(i, c)) for j in range(i + 1)] for i in range(c)]
+
+
+def _widen(x, edges, sten, alpha, ring, singular, t, nu, ell):
     """Recompute the slope weights of the ``singular`` edges over the 1-rings of their stencil nodes."""
-    n = len(x)
-    nbr = [[] for _ in range(n)]
-    for a, b in edges:
-        nbr[a].append(b)
-        nbr[b].append(a)
     rows = np.flatnonzero(singular)
-    wide = [np.unique(np.concatenate([np.asarray(nbr[k] + [k]) for k in sten[r][sten[r] >= 0]])) for r in rows]
-    width = max(sten.shape[1], max(len(w) for w in wide))
+    s = sten[rows]
+    around = np.where(s[:, :, None] >= 0, ring[np.maximum(s, 0)], -1).reshape(len(rows), -1)
+    sub = _row_union(np.concatenate([s, around], axis=1), descending=False)
+    width = max(sten.shape[1], sub.shape[1])
     sten2 = np.full((len(sten), width), -1, dtype=np.int64)
     sten2[:, : sten.shape[1]] = sten
     alpha2 = np.zeros((len(sten), width))
     alpha2[:, : sten.shape[1]] = alpha
-    held2 = np.zeros((len(sten), width), dtype=bool)
-    held2[:, : sten.shape[1]] = held
-    sub = np.full((len(rows), width), -1, dtype=np.int64)
-    for i, w in enumerate(wide):
-        sub[i, : len(w)] = w
+    sub = np.pad(sub, ((0, 0), (0, width - sub.shape[1])), constant_values=-1)
     a_sub, _ = _normal_slope_weights(x, edges[rows], sub, t[rows], nu[rows], ell[rows], np.zeros(sub.shape, bool))
-    sten2[rows], alpha2[rows], held2[rows] = sub, a_sub, False
-    return sten2, alpha2, held2
+    sten2[rows], alpha2[rows] = sub, a_sub
+    return sten2, alpha2
