@@ -247,3 +247,40 @@ def test_shot_layer_moves_with_its_folder(tmp_path):
     np.testing.assert_allclose(world, samples(standalone, "/World/Tablecloth/Cloth", "points")[1][-1], atol=2e-6)
     assert stage.GetPrimAtPath("/Table/Geom").IsA(UsdGeom.Mesh)
     assert UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()[0].GetPath() == "/Tablecloth/Looks/Linen"
+
+
+def test_layout_layer_rotates_a_mesh(tmp_path):
+    """docs/usd_output.md's layout route: a card authored flat, stood up by a layout layer that rotates it, is read
+    vertical; its override layer, sublayered over the layout, reproduces the standalone's world points."""
+    card = Usd.Stage.CreateNew(str(tmp_path / "card.usda"))
+    UsdGeom.SetStageMetersPerUnit(card, 0.01)
+    UsdGeom.SetStageUpAxis(card, UsdGeom.Tokens.z)
+    card.SetDefaultPrim(UsdGeom.Xform.Define(card, "/Card").GetPrim())
+    mesh = UsdGeom.Mesh.Define(card, "/Card/Mesh")
+    mesh.CreatePointsAttr(Vt.Vec3fArray([(10.0 * i, 10.0 * j, 0.0) for j in range(3) for i in range(3)]))
+    mesh.CreateFaceVertexCountsAttr([4] * 4)
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 4, 3, 1, 2, 5, 4, 3, 4, 7, 6, 4, 5, 8, 7])
+    card.Save()
+    (tmp_path / "layout.usda").write_text(
+        '#usda 1.0\n(\n    subLayers = [@./card.usda@]\n    metersPerUnit = 0.01\n    upAxis = "Z"\n)\n\n'
+        'over "Card"\n{\n    double3 xformOp:translate = (0, 0, 150)\n    float3 xformOp:rotateXYZ = (90, 0, 0)\n'
+        '    uniform token[] xformOpOrder = ["xformOp:translate", "xformOp:rotateXYZ"]\n}\n'
+    )
+    (tmp_path / "card.toml").write_text(
+        '[network]\nmesh = "layout.usda"\nprim = "/Card/Mesh"\n[material]\nareal_density = 0.2\n'
+        'stretch_stiffness = 100.0\n[pins]\nnodes = [6, 7, 8]\n[output]\noverride = "card.over.usda"\n'
+    )
+    summary = run_scene(load_scene(tmp_path / "card.toml"), tmp_path / "out", frames=2, progress=False)
+    stage = Usd.Stage.Open(summary["usd"])
+    _, x = samples(stage, "/World/Card/Mesh", "points")
+    np.testing.assert_allclose(x[0][:, 1], 0.0, atol=1e-6)  # the flat card (z = 0) now stands in y = 0
+    np.testing.assert_allclose(sorted(set(np.round(x[0][:, 2], 6))), [1.5, 1.6, 1.7])  # from 1.5 m up to 1.7 m
+    shot = Sdf.Layer.CreateNew(str(tmp_path / "out" / "shot.usda"))
+    shot.subLayerPaths.append("./card.over.usda")
+    shot.subLayerPaths.append("../layout.usda")
+    shot.Save()
+    composed = Usd.Stage.Open(shot.identifier)
+    m = UsdGeom.Mesh(composed.GetPrimAtPath("/Card/Mesh"))
+    xf = np.asarray(UsdGeom.Xformable(m).ComputeLocalToWorldTransform(2.0))
+    local = np.asarray(m.GetPointsAttr().Get(2.0), dtype=np.float64)
+    np.testing.assert_allclose(0.01 * (np.column_stack([local, np.ones(9)]) @ xf)[:, :3], x[-1], atol=2e-6)
