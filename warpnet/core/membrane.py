@@ -32,7 +32,7 @@ from .membrane_nodal import (
     launch_node_sums,
     smoothed_stress,
 )
-from .membrane_tangent import membrane_tangent, membrane_tangent_diagonal
+from .membrane_tangent import membrane_tangent, membrane_tangent_blocks
 from .sheet_term import (
     SheetArgs,
     SheetTerm,
@@ -251,11 +251,10 @@ class Membrane(SheetTerm):
         c[:, :3] *= 1.0 - self.smoothing
         cm = np.zeros((self.count, 3, 3))
         cm[:, 0, 0], cm[:, 0, 1], cm[:, 1, 0], cm[:, 1, 1], cm[:, 2, 2] = c[:, 0], c[:, 1], c[:, 1], c[:, 2], c[:, 3]
-        k = self.area[:, None, None] * np.einsum("fci,fcd,fdj->fij", b, cm, b)
-        r = np.abs(k).sum(axis=2).reshape(self.count, 3, 3)
-        rows = np.zeros((len(x), 3))
-        for a in range(3):
-            np.add.at(rows, self.triangles[:, a], r[:, a])
+        k = self.area[:, None, None] * np.matmul(b.transpose(0, 2, 1), np.matmul(cm, b))  # A B^T C B
+        r = np.abs(k).sum(axis=2).reshape(-1, 3)  # (3 f, 3): the rows of every corner's node
+        node = self.triangles.reshape(-1)
+        rows = np.stack([np.bincount(node, weights=r[:, j], minlength=len(x)) for j in range(3)], axis=1)
         if self.nodes is not None:
             rows += self.smoothing * self.nodes.stiffness_rows(b[:, :2])
         return rows
@@ -287,7 +286,7 @@ class Membrane(SheetTerm):
         if self.count:
             membrane_tangent(self, model, state, direction, out, stiffness, damping)
 
-    def tangent_diagonal(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
-        """out += the diagonal of stiffness K + damping beta K_mat."""
+    def tangent_blocks(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += the 3 x 3 diagonal blocks of stiffness K + damping beta K_mat (mat33 per node)."""
         if self.count:
-            membrane_tangent_diagonal(self, model, state, out, stiffness, damping)
+            membrane_tangent_blocks(self, model, state, out, stiffness, damping)

@@ -127,8 +127,9 @@ class NodeAverage:
         pair_j = self.triangles[tri_of].reshape(-1)  # the corners j of the triangle of each (T, n)
         vals = (w[:, None, None, None] * b[tri_of].reshape(3 * f, 2, 3, 3).transpose(0, 2, 1, 3)).reshape(-1, 2, 3)
         key, inv = np.unique(pair_n * n + pair_j, return_inverse=True)
-        bn = np.zeros((len(key), 2, 3))
-        np.add.at(bn, inv.reshape(-1), vals)
+        flat = vals.reshape(len(vals), 6)
+        bn = np.stack([np.bincount(inv.reshape(-1), flat[:, c], minlength=len(key)) for c in range(6)], 1)
+        bn = bn.reshape(-1, 2, 3)
         kn, kj = key // n, key % n
         absb = np.abs(bn)  # (pairs, 2 strains, 3 components)
         l1 = np.stack([np.bincount(kn, absb[:, a].sum(axis=1), minlength=n) for a in range(2)], axis=1)  # |B_n,a.|_1

@@ -217,10 +217,11 @@ class PlateBending(SheetTerm):
                 k_idx = self.stencil_start[chunk][:, None] + np.arange(size)[None, :]
                 c = self.stencil_coef[k_idx]  # (t, L, 3)
                 rc = voigt_np(self.voigt[chunk], c.transpose(1, 0, 2)).transpose(1, 0, 2)
-                k = self.area[chunk][:, None, None] * np.abs(np.einsum("tlq,tmq->tlm", c, rc))
+                k = self.area[chunk][:, None, None] * np.abs(np.matmul(c, rc.transpose(0, 2, 1)))
                 nt = nhat[chunk]
-                contrib = k.sum(axis=2)[:, :, None] * nt[:, None, :] * nt.sum(axis=1)[:, None, None]
-                np.add.at(rows, self.stencil_node[k_idx].reshape(-1), contrib.reshape(-1, 3))
+                contrib = (k.sum(axis=2)[:, :, None] * nt[:, None, :] * nt.sum(axis=1)[:, None, None]).reshape(-1, 3)
+                node = self.stencil_node[k_idx].reshape(-1)
+                rows += np.stack([np.bincount(node, weights=contrib[:, j], minlength=n) for j in range(3)], axis=1)
         return rows
 
     # -- device ----------------------------------------------------------------------------------------------------
@@ -246,12 +247,12 @@ class PlateBending(SheetTerm):
 
             plate_tangent(self, model, state, direction, out, stiffness, damping)
 
-    def tangent_diagonal(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
-        """out += the diagonal of (stiffness + damping beta) K."""
+    def tangent_blocks(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += the 3 x 3 diagonal blocks of (stiffness + damping beta) K (mat33 per node)."""
         if self.count:
-            from .plate_tangent import plate_tangent_diagonal
+            from .plate_tangent import plate_tangent_blocks
 
-            plate_tangent_diagonal(self, model, state, out, stiffness, damping)
+            plate_tangent_blocks(self, model, state, out, stiffness, damping)
 
 
 def _scatter(idx: np.ndarray, val: np.ndarray, size: int) -> np.ndarray:
