@@ -47,21 +47,22 @@ def critical_time_step(model, *, exact: bool = False) -> float:
     x, e = model.initial_positions, model.edges
     free = ~model.fixed & (model.node_mass_np > 0)
     inv_m = np.where(free, 1.0 / np.where(model.node_mass_np > 0, model.node_mass_np, 1.0), 0.0)
-    row = np.zeros((model.node_count, 3))
-    if len(e):
+    nn = model.node_count
+    row = np.zeros((nn, 3))
+    if len(e) and model.edge_stiffness_np.any():
         d = x[e[:, 1]] - x[e[:, 0]]
         n = d / np.linalg.norm(d, axis=1, keepdims=True)
         r = 2.0 * model.edge_stiffness_np[:, None] * np.abs(n) * np.abs(n).sum(axis=1, keepdims=True)
-        np.add.at(row, e[:, 0], r)
-        np.add.at(row, e[:, 1], r)
+        ends = np.concatenate([e[:, 0], e[:, 1]])
+        row += np.stack([np.bincount(ends, weights=np.tile(r[:, c], 2), minlength=nn) for c in range(3)], axis=1)
     if model.elbow_count:
         ijk = model.elbow_nodes_np
         ell = edge_lengths(x, e)
         gp, gq = 1.0 / ell[model.elbows[:, 1]], 1.0 / ell[model.elbows[:, 2]]
         total = 2.0 * (gp + gq)
         j = model.elbow_stiffness_np
-        for node, g in ((ijk[:, 0], gp + gq), (ijk[:, 1], gp), (ijk[:, 2], gq)):
-            np.add.at(row, node, (j * g * total)[:, None])
+        weights = np.concatenate([j * g * total for g in (gp + gq, gp, gq)])  # apex, far ends p and q
+        row += np.bincount(ijk.T.reshape(-1), weights=weights, minlength=nn)[:, None]
     for term in model.terms:  # membrane and plate: row sums of their rest stiffness
         row += term.stiffness_rows(x)
     lam = (row * inv_m[:, None]).max()
