@@ -53,14 +53,17 @@ def all_elbows(edges: np.ndarray, node_count: int) -> np.ndarray:
     order = np.lexsort((edge, node))
     node, edge = node[order], edge[order]
     starts = np.searchsorted(node, np.arange(node_count + 1))
+    deg = np.diff(starts)
     out = []
-    for i in np.flatnonzero(np.diff(starts) >= 2):
-        inc = edge[starts[i] : starts[i + 1]]
-        q, p = np.triu_indices(len(inc), k=1)
-        out.append(np.column_stack([np.full(len(p), i), inc[p], inc[q]]))
+    for d in np.unique(deg[deg >= 2]):  # the nodes of one degree at once
+        nodes = np.flatnonzero(deg == d)
+        inc = edge[starts[nodes][:, None] + np.arange(d)[None, :]]  # (nodes, d): their edges, ascending
+        q, p = np.triu_indices(d, k=1)
+        out.append(np.stack([np.repeat(nodes, len(p)), inc[:, p].reshape(-1), inc[:, q].reshape(-1)], axis=1))
     if not out:
         return np.zeros((0, 3), dtype=np.int64)
-    return np.concatenate(out).astype(np.int64)
+    out = np.concatenate(out)
+    return out[np.argsort(out[:, 0], kind="stable")].astype(np.int64)  # by node; each node's pairs in order
 
 
 def elbow_apices(elbows: np.ndarray, edges: np.ndarray) -> np.ndarray:
