@@ -32,7 +32,7 @@ from .membrane_nodal import (
     launch_node_sums,
     smoothed_stress,
 )
-from .membrane_tangent import membrane_tangent, membrane_tangent_diagonal
+from .membrane_tangent import membrane_tangent, membrane_tangent_blocks
 from .sheet_term import (
     SheetArgs,
     SheetTerm,
@@ -286,7 +286,7 @@ class Membrane(SheetTerm):
         if self.count:
             membrane_tangent(self, model, state, direction, out, stiffness, damping)
 
-    def tangent_diagonal(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
-        """out += the diagonal of stiffness K + damping beta K_mat."""
+    def tangent_blocks(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += the 3 x 3 diagonal blocks of stiffness K + damping beta K_mat (mat33 per node)."""
         if self.count:
-            membrane_tangent_diagonal(self, model, state, out, stiffness, damping)
+            membrane_tangent_blocks(self, model, state, out, stiffness, damping)

@@ -76,7 +76,7 @@ def _membrane_tangent(
 
 
 @wp.kernel
-def _membrane_tangent_diagonal(
+def _membrane_tangent_blocks(
     # Model:
     tri: wp.array(dtype=wp.vec3i),
     dm_inv: wp.array(dtype=wp.mat22),
@@ -88,9 +88,10 @@ def _membrane_tangent_diagonal(
     stiffness: float,
     damping: float,
     # Out:
-    out: wp.array(dtype=wp.vec3),
+    out: wp.array(dtype=wp.mat33),
 ):
-    """The diagonal with each triangle's own law (the smoothing left out: a preconditioner needs no more)."""
+    """The 3 x 3 diagonal blocks with each triangle's own law (the smoothing left out: a preconditioner needs no
+    more)."""
     t = wp.tid()
     tn = tri[t]
     di = dm_inv[t]
@@ -102,18 +103,23 @@ def _membrane_tangent_diagonal(
     a = area[t]
     km = a * (stiffness + damping * beta)
     for node in range(3):
-        # dF_j / dx_node = G_j (a scalar times the identity)
+        # dF_j / dx_node = G_j times the identity; the rows of dE / dx_node are r0, r1, r2 (Voigt)
         ga = -wp.vec2(di[0, 0] + di[1, 0], di[0, 1] + di[1, 1])
         if node == 1:
             ga = wp.vec2(di[0, 0], di[0, 1])
         elif node == 2:
             ga = wp.vec2(di[1, 0], di[1, 1])
+        r0 = ga[0] * f1
+        r1 = ga[1] * f2
+        r2 = ga[0] * f2 + ga[1] * f1
         geo = a * stiffness * (ga[0] * ga[0] * sigma[0] + ga[1] * ga[1] * sigma[1] + 2.0 * ga[0] * ga[1] * sigma[2])
-        d = wp.vec3(0.0)
-        for i in range(3):
-            de = wp.vec3(ga[0] * f1[i], ga[1] * f2[i], ga[0] * f2[i] + ga[1] * f1[i])  # dE for a unit x_i
-            d[i] = km * wp.dot(de, voigt(c, de)) + geo
-        wp.atomic_add(out, tn[node], d)
+        b = km * (
+            c[0] * wp.outer(r0, r0)
+            + c[1] * (wp.outer(r0, r1) + wp.outer(r1, r0))
+            + c[2] * wp.outer(r1, r1)
+            + c[3] * wp.outer(r2, r2)
+        )
+        wp.atomic_add(out, tn[node], b + geo * wp.identity(n=3, dtype=float))
 
 
 def membrane_tangent(term, model, state, direction: wp.array, out: wp.array, stiffness: float, damping: float):
@@ -134,8 +140,8 @@ def membrane_tangent(term, model, state, direction: wp.array, out: wp.array, sti
     wp.launch(_membrane_tangent, dim=term.count, inputs=inputs, outputs=[out], device=model.device)
 
 
-def membrane_tangent_diagonal(term, model, state, out: wp.array, stiffness: float, damping: float):
-    """out += the diagonal of stiffness K + damping beta K_mat (per node and component)."""
+def membrane_tangent_blocks(term, model, state, out: wp.array, stiffness: float, damping: float):
+    """out += the 3 x 3 diagonal blocks of stiffness K + damping beta K_mat (per node, mat33)."""
     a = term.arrays
     inputs = [a.tri, a.dm_inv, a.area, a.stiffness, a.damping, state.positions, float(stiffness), float(damping)]
-    wp.launch(_membrane_tangent_diagonal, dim=term.count, inputs=inputs, outputs=[out], device=model.device)
+    wp.launch(_membrane_tangent_blocks, dim=term.count, inputs=inputs, outputs=[out], device=model.device)

@@ -11,7 +11,7 @@ positive semi-definite part of -dF/dX at the positions X:
   note 2) the bend has no direction and J |w|^2 / 2 is used, w = P (d_j - d_i) / l_p + P (d_k - d_i) / l_q with P
   the projector across the arm: the energy of a small bend of a straight elbow in any plane.
 
-:func:`network_tangent_diagonal` adds the diagonals of the 3 x 3 diagonal blocks (a Jacobi preconditioner).
+:func:`network_tangent_blocks` adds the 3 x 3 diagonal blocks (a block-Jacobi preconditioner).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def _edge_tangent(
 
 
 @wp.kernel
-def _edge_tangent_diagonal(
+def _edge_tangent_blocks(
     # Model:
     edges: EdgeSet,
     # In:
@@ -62,12 +62,12 @@ def _edge_tangent_diagonal(
     tension_offset: wp.array(dtype=float),
     scale: float,
     # Out:
-    out: wp.array(dtype=wp.vec3),
+    out: wp.array(dtype=wp.mat33),
 ):
     p = wp.tid()
     b, e, s, k, g = _edge_geometry(edges, p, positions, tension_offset)
-    s2 = wp.cw_mul(s, s)
-    y = scale * (k * s2 + g * (wp.vec3(1.0) - s2))
+    ss = wp.outer(s, s)
+    y = scale * (k * ss + g * (wp.identity(n=3, dtype=float) - ss))
     wp.atomic_add(out, e, y)
     wp.atomic_add(out, b, y)
 
@@ -127,14 +127,14 @@ def _elbow_tangent(
 
 
 @wp.kernel
-def _elbow_tangent_diagonal(
+def _elbow_tangent_blocks(
     # Model:
     elbows: ElbowSet,
     # In:
     positions: wp.array(dtype=wp.vec3),
     scale: float,
     # Out:
-    out: wp.array(dtype=wp.vec3),
+    out: wp.array(dtype=wp.mat33),
 ):
     q = wp.tid()
     n = elbows.nodes[q]
@@ -142,11 +142,11 @@ def _elbow_tangent_diagonal(
     k = scale * elbows.stiffness[q]
     if straight == 0:
         gi = gj + gk
-        wp.atomic_add(out, n[0], k * wp.cw_mul(gi, gi))
-        wp.atomic_add(out, n[1], k * wp.cw_mul(gj, gj))
-        wp.atomic_add(out, n[2], k * wp.cw_mul(gk, gk))
+        wp.atomic_add(out, n[0], k * wp.outer(gi, gi))
+        wp.atomic_add(out, n[1], k * wp.outer(gj, gj))
+        wp.atomic_add(out, n[2], k * wp.outer(gk, gk))
     else:
-        across = wp.vec3(1.0) - wp.cw_mul(u, u)  # diag(I - u u^T)
+        across = wp.identity(n=3, dtype=float) - wp.outer(u, u)
         wp.atomic_add(out, n[0], (k * (rp + rq) * (rp + rq)) * across)
         wp.atomic_add(out, n[1], (k * rp * rp) * across)
         wp.atomic_add(out, n[2], (k * rq * rq) * across)
@@ -162,10 +162,10 @@ def network_tangent(model, state, direction: wp.array, out: wp.array, stiffness:
     launch(_elbow_tangent, model.elbow_count, inputs, [out], model.device)
 
 
-def network_tangent_diagonal(model, state, out: wp.array, stiffness: float, *, edges: bool = True) -> None:
-    """out += stiffness diag(K) (per node, per component) for the edges and elbows of ``model``."""
+def network_tangent_blocks(model, state, out: wp.array, stiffness: float, *, edges: bool = True) -> None:
+    """out += stiffness times the 3 x 3 diagonal blocks of K (per node, mat33) for the edges and elbows."""
     if edges:
         inputs = [edge_set(model), state.positions, state.tension_offset, float(stiffness)]
-        launch(_edge_tangent_diagonal, model.edge_count, inputs, [out], model.device)
+        launch(_edge_tangent_blocks, model.edge_count, inputs, [out], model.device)
     inputs = [elbow_set(model), state.positions, float(stiffness)]
-    launch(_elbow_tangent_diagonal, model.elbow_count, inputs, [out], model.device)
+    launch(_elbow_tangent_blocks, model.elbow_count, inputs, [out], model.device)

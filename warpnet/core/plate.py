@@ -247,12 +247,12 @@ class PlateBending(SheetTerm):
 
             plate_tangent(self, model, state, direction, out, stiffness, damping)
 
-    def tangent_diagonal(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
-        """out += the diagonal of (stiffness + damping beta) K."""
+    def tangent_blocks(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += the 3 x 3 diagonal blocks of (stiffness + damping beta) K (mat33 per node)."""
         if self.count:
-            from .plate_tangent import plate_tangent_diagonal
+            from .plate_tangent import plate_tangent_blocks
 
-            plate_tangent_diagonal(self, model, state, out, stiffness, damping)
+            plate_tangent_blocks(self, model, state, out, stiffness, damping)
 
 
 def _scatter(idx: np.ndarray, val: np.ndarray, size: int) -> np.ndarray:

@@ -55,19 +55,19 @@ def _plate_tangent(
 
 
 @wp.kernel
-def _plate_tangent_diagonal(
+def _plate_tangent_blocks(
     # Model:
     term: PlateArrays,
     # In:
     positions: wp.array(dtype=wp.vec3),
     scale: float,
     # Out:
-    out: wp.array(dtype=wp.vec3),
+    out: wp.array(dtype=wp.mat33),
 ):
     t = wp.tid()
     tn = term.tri[t]
     n = _normal(positions, tn)
-    nn = wp.cw_mul(n, n)
+    nn = wp.outer(n, n)
     coef = term.stencil_coef
     node = term.stencil_node
     r = term.rigidity[t]
@@ -84,8 +84,8 @@ def plate_tangent(term, model, state, direction: wp.array, out: wp.array, stiffn
     wp.launch(_plate_tangent, dim=term.count, inputs=inputs, outputs=[out], device=model.device)
 
 
-def plate_tangent_diagonal(term, model, state, out: wp.array, stiffness: float, damping: float):
-    """out += the diagonal of (stiffness + damping beta) K (per node and component)."""
+def plate_tangent_blocks(term, model, state, out: wp.array, stiffness: float, damping: float):
+    """out += the 3 x 3 diagonal blocks of (stiffness + damping beta) K (per node, mat33)."""
     scale = float(stiffness + damping * term.damping)
     inputs = [term.arrays, state.positions, scale]
-    wp.launch(_plate_tangent_diagonal, dim=term.count, inputs=inputs, outputs=[out], device=model.device)
+    wp.launch(_plate_tangent_blocks, dim=term.count, inputs=inputs, outputs=[out], device=model.device)

@@ -7,7 +7,7 @@ and :class:`~warpnet.core.plate.PlateBending`; docs/architecture.md shows how a 
 The explicit step needs :meth:`Term.launch` (forces and the state per element); the implicit step
 (:class:`~warpnet.integrators.ImplicitEulerSolver`) also needs the tangent stiffness: :meth:`Term.tangent`, the
 product K d of a symmetric positive semi-definite K (the Gauss-Newton part of -dF/dX, or the exact tangent where
-that is definite), and :meth:`Term.tangent_diagonal`, its diagonal (a preconditioner).
+that is definite), and :meth:`Term.tangent_blocks`, its 3 x 3 diagonal blocks (a block-Jacobi preconditioner).
 """
 
 from __future__ import annotations
@@ -45,5 +45,5 @@ class Term(Protocol):
         """out += stiffness K d + damping D d at ``state``'s positions: K the tangent stiffness [N/m], D the
         matrix of the term's own damping force [N s/m] (zero if it has none), ``direction`` d per node."""
 
-    def tangent_diagonal(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
-        """out += the diagonal of stiffness K + damping D (per node and component)."""
+    def tangent_blocks(self, model, state, out: wp.array, stiffness: float, damping: float) -> None:
+        """out += the 3 x 3 diagonal blocks of stiffness K + damping D (mat33 per node)."""

@@ -11,7 +11,7 @@ Baraff and Witkin 1998 taken about the inertial prediction X_n + h V_n). Each Ne
 
 K the tangent stiffness of every term at X^k (symmetric positive semi-definite: :mod:`warpnet.core.term`,
 :mod:`warpnet.core.network_tangent`), D the matrix of the terms' stiffness-proportional damping, matrix-free by
-Jacobi-preconditioned conjugate gradients (``warp.optim.linear.cg``): a product is one launch per term, one thread
+block-Jacobi-preconditioned conjugate gradients (``warp.optim.linear.cg``): a product is one launch per term, one thread
 per element with atomic adds, as for the forces. Pinned and driven nodes (1/m = 0) are not unknowns; drivers and
 post-step terms (colliders) act after the step as they do after an explicit one, and force terms (wind,
 self-contact) are evaluated at each iterate, so they are explicit within the Newton step unless they give a
@@ -32,12 +32,12 @@ import warp.optim.linear as wla
 from ..core.checks import count, positive
 from ..core.implicit_tm_kernels import _count_iterations
 from ..core.model import Model, State
-from ..core.network_tangent import network_tangent, network_tangent_diagonal
+from ..core.network_tangent import network_tangent, network_tangent_blocks
 from ..core.solver import SemiImplicitSolver
 from .implicit_kernels import (
     _apply_operator,
     _finish,
-    _finish_diagonal,
+    _invert_blocks,
     _mask,
     _precondition,
     _predict,
@@ -82,7 +82,8 @@ class ImplicitEulerSolver(SemiImplicitSolver):
         dev = model.device
         n = model.node_count
         vec = lambda: wp.zeros(n, dtype=wp.vec3, device=dev)  # noqa: E731
-        self._velocity, self._rhs, self._dv, self._stiff_x, self._masked, self._inv_diag = (vec() for _ in range(6))
+        self._velocity, self._rhs, self._dv, self._stiff_x, self._masked = (vec() for _ in range(5))
+        self._inv_blocks = wp.zeros(n, dtype=wp.mat33, device=dev)
         self._trial = model.state()
         """The Newton iterate (X^k, V^k) as a State, its T, M and term states scratch."""
         self._trial.velocities = self._velocity
@@ -133,7 +134,7 @@ class ImplicitEulerSolver(SemiImplicitSolver):
                 term(model, trial, self.forces)
             inputs = [nodes, state_in.arrays, self._velocity, self.forces, h]
             wp.launch(_residual, dim=n, inputs=inputs, outputs=[self._rhs, self._dv], device=dev)
-            self._diagonal(trial, h)
+            self._preconditioner(trial, h)
             self._solve()
             wp.launch(_update, dim=n, inputs=[nodes, self._dv], outputs=[self._velocity], device=dev)
         inputs = [nodes, state_in.arrays, self._velocity, h, wp.float64(dt)]
@@ -168,16 +169,14 @@ class ImplicitEulerSolver(SemiImplicitSolver):
         for term in self._tangent_terms:
             term.tangent(model, trial, direction, out, h * h, h)
 
-    def _diagonal(self, trial: State, h: float) -> None:
+    def _preconditioner(self, trial: State, h: float) -> None:
         model = self.model
-        d = self._inv_diag
+        d = self._inv_blocks
         d.zero_()
-        network_tangent_diagonal(model, trial, d, h * h, edges=not self._edges_idle(trial))
+        network_tangent_blocks(model, trial, d, h * h, edges=not self._edges_idle(trial))
         for term in model.terms:
-            term.tangent_diagonal(model, trial, d, h * h, h)
-        wp.launch(
-            _finish_diagonal, dim=model.node_count, inputs=[model.node_params, h], outputs=[d], device=model.device
-        )
+            term.tangent_blocks(model, trial, d, h * h, h)
+        wp.launch(_invert_blocks, dim=model.node_count, inputs=[model.node_params, h], outputs=[d], device=model.device)
 
     def _matvec(self, x, y, z, alpha, beta) -> None:
         model = self.model
@@ -189,5 +188,5 @@ class ImplicitEulerSolver(SemiImplicitSolver):
 
     def _precondition(self, x, y, z, alpha, beta) -> None:
         n = self.model.node_count
-        inputs = [self._inv_diag, x, y, float(alpha), float(beta)]
+        inputs = [self._inv_blocks, x, y, float(alpha), float(beta)]
         wp.launch(_precondition, dim=n, inputs=inputs, outputs=[z], device=self.model.device)

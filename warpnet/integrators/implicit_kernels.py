@@ -1,5 +1,5 @@
 """Node kernels of the implicit Euler step (:mod:`warpnet.integrators.implicit`): prediction, residual, the
-operator's mass part and diagonal, and the update. A node with 1/m = 0 (pinned or driven) is not an unknown."""
+operator's mass part and block-Jacobi preconditioner, and the update. A node with 1/m = 0 (pinned or driven) is not an unknown."""
 
 from __future__ import annotations
 
@@ -55,6 +55,9 @@ def _residual(
         v = velocity[i]
         r = m * (state.velocities[i] - v) + dt * (forces[i] + m * nodes.gravity - (nodes.damping * m) * v)
     rhs[i] = r
+    # CG starts from dV = 0: a truncated solve then never overshoots (its A-norm grows towards the solution's);
+    # the last step's increment as a start cut the iterations by 2.5x but made the 32^2 drape blow up at 5
+    # steps a frame (docs/integrators.md)
     dv[i] = wp.vec3(0.0)
 
 
@@ -87,17 +90,19 @@ def _apply_operator(
 
 
 @wp.kernel
-def _finish_diagonal(nodes: NodeParams, dt: float, diag: wp.array(dtype=wp.vec3)):
+def _invert_blocks(nodes: NodeParams, dt: float, blocks: wp.array(dtype=wp.mat33)):
+    # the block-Jacobi preconditioner: blocks <- (m (1 + alpha dt) I + B)^-1, the identity on constrained nodes
     i = wp.tid()
-    d = wp.vec3(1.0)
+    eye = wp.identity(n=3, dtype=float)
+    b = eye
     if nodes.inv_mass[i] > 0.0:
-        d = nodes.mass[i] * (1.0 + nodes.damping * dt) * wp.vec3(1.0) + diag[i]
-    diag[i] = wp.vec3(1.0 / d[0], 1.0 / d[1], 1.0 / d[2])
+        b = wp.inverse(nodes.mass[i] * (1.0 + nodes.damping * dt) * eye + blocks[i])
+    blocks[i] = b
 
 
 @wp.kernel
 def _precondition(
-    inv_diag: wp.array(dtype=wp.vec3),
+    inv_blocks: wp.array(dtype=wp.mat33),
     x: wp.array(dtype=wp.vec3),
     y: wp.array(dtype=wp.vec3),
     alpha: float,
@@ -105,7 +110,7 @@ def _precondition(
     z: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
-    z[i] = alpha * wp.cw_mul(inv_diag[i], x[i]) + beta * y[i]
+    z[i] = alpha * (inv_blocks[i] * x[i]) + beta * y[i]
 
 
 @wp.kernel
