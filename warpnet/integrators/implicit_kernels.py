@@ -1,5 +1,6 @@
 """Node kernels of the implicit Euler step (:mod:`warpnet.integrators.implicit`): prediction, residual, the
-operator's mass part and block-Jacobi preconditioner, and the update. A node with 1/m = 0 (pinned or driven) is not an unknown."""
+operator's mass part, the block-Jacobi preconditioner and the update. A node with 1/m = 0 (pinned or driven) is
+not an unknown."""
 
 from __future__ import annotations
 

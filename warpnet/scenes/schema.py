@@ -28,8 +28,10 @@ A scene file (SI units throughout; every table but [network] and [material] is o
                   damping_ratio, exclude_factor, min_distance [m], correct (add the separating post-step)
     [wind]        velocity [m/s], air_density [kg/m^3], drag_coefficient, friction_coefficient,
                   gust = {amplitude [m/s], frequency [Hz], phase [rad]}
-    [integrator]  substeps per frame or dt [s] (dt = 1 / (fps substeps) exactly) or dt = "auto" (safety x the
-                  explicit limit, safety = 0.5 by default), damping [1/s], device
+    [integrator]  kind ("explicit": symplectic Euler, default | "implicit": backward Euler, large steps,
+                  docs/integrators.md), substeps per frame or dt [s] (dt = 1 / (fps substeps) exactly) or
+                  dt = "auto" (explicit: safety x the explicit limit, safety = 0.5 by default; implicit: at most
+                  1/150 s), damping [1/s], device; implicit only: newton_iterations (1), tol (CG, 1e-2), maxiter (200)
     [run]         duration [s], fps [1/s]
     [output]      usd (file name in the output folder), mesh, edges, points, color_by ("auto": "stress" for a
                   sheet cloth, "tension" otherwise | "tension" | "stress" | "moment" | "speed" | "none"),
@@ -151,6 +153,10 @@ _WIND = {
 }
 _GUST = {"amplitude": ("v3", _REQUIRED), "frequency": ("0+", 0.5), "phase": ("f", 0.0)}
 _INTEGRATOR = {
+    "kind": (("explicit", "implicit"), "explicit"),
+    "newton_iterations": ("i1", 1),
+    "tol": ("+", 1e-2),
+    "maxiter": ("i1", 200),
     "dt": ("any", None),
     "substeps": ("i1", None),
     "safety": ("+", 0.5),
@@ -263,6 +269,8 @@ def parse_tables(data: dict, where: str, default_name: str) -> dict:
         raise it.error("dt", f"dt x substeps must equal the frame time 1/fps = {1 / run['fps']:.6g} s; give one")
     if it["safety"] > 1.0:
         raise it.error("safety", "must be <= 1 (a fraction of the stability limit)")
+    if it["tol"] >= 1.0:
+        raise it.error("tol", "must be < 1 (the relative residual of each CG solve)")
     sc.integrator = dict(it.values, dt="auto" if dt is None and it["substeps"] is None else dt)
     out = _Table(where, "[output]", data.get("output", {}), _OUTPUT)
     sc.output = dict(out.values, usd=out["usd"] or f"{sc.name}.usd")
