@@ -1,5 +1,7 @@
 """Bad input gets a ValueError naming the element and the value, before any kernel runs."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -65,3 +67,19 @@ def test_blow_up_names_substep_and_node():
     sim = warpnet.Simulator(model, dt=1e-2, substeps=20)
     with pytest.raises(warpnet.NonFiniteStateError, match=r"^substep \d+, node 1: "):
         sim.run(10)
+
+
+def test_blow_up_names_the_time_of_a_run_that_starts_late():
+    # a run resumed at t = 5 s: the substep the guard names and the time it prints are those of the device clock
+    model = warpnet.Model.from_arrays(
+        [[0.0, 0, 0], [1.0, 0, 0]], [[0, 1]], 1e-3, 1e9, device="cpu", pinned=[0], rest_lengths=[0.5]
+    )
+    state = model.state()
+    start, dt = 5.0, 1e-2
+    state.time.assign(np.array([start]))
+    sim = warpnet.Simulator(model, dt=dt, substeps=20, state=state)
+    assert sim.time == start
+    with pytest.raises(warpnet.NonFiniteStateError) as err:
+        sim.run(10)
+    k, t = re.match(r"^substep (\d+), .*, t = ([0-9.e+-]+) s\)", str(err.value)).groups()
+    assert float(t) == pytest.approx(start + (int(k) + 1) * dt, rel=1e-6)

@@ -113,8 +113,8 @@ class Simulator:
         bad = first_nonfinite_node(self.model, self.state, self._scratch, forces, extra)
         if bad < 0:
             return
-        # Replay the frame one substep at a time from the copy taken before it, to name the substep.
-        t0 = frame * self.frame_dt
+        # Replay the frame one substep at a time from the copy taken before it, to name the substep (and its time,
+        # read from the replayed state's clock: a run may start at any t).
         a, b = self._backup, self._other
         for k in range(self.substeps):
             self.solver.step(a, b, self.dt)
@@ -123,7 +123,7 @@ class Simulator:
                 step = frame * self.substeps + k
                 raise NonFiniteStateError(
                     f"substep {step}, node {node}: the state became non-finite (frame {frame}, "
-                    f"t = {t0 + (k + 1) * self.dt:.6g} s): {describe_node(self.model, b, node, forces, extra)}; "
+                    f"t = {b.t:.6g} s): {describe_node(self.model, b, node, forces, extra)}; "
                     f"reduce dt (now {self.dt:.4g} s) or check the input"
                 )
             a, b = b, a
