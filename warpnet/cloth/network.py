@@ -226,10 +226,8 @@ class ClothNetwork:
         e2 /= np.linalg.norm(e2, axis=1, keepdims=True)
         a = np.arctan2(np.einsum("ij,ij->i", d, e2), np.einsum("ij,ij->i", d, e1))
         best = np.zeros(self.node_count)
-        for alpha in np.linspace(0.0, np.pi, 180, endpoint=False):
-            s = np.zeros(self.node_count)
-            np.add.at(s, ijk[:, 0], np.cos(a - alpha) ** 4)
-            best = np.maximum(best, s)
+        for alpha in np.linspace(0.0, np.pi, 180, endpoint=False):  # 180 directions, each over every node at once
+            best = np.maximum(best, np.bincount(ijk[:, 0], weights=np.cos(a - alpha) ** 4, minlength=self.node_count))
         has = best > 0
         c[has] = best[has]
         return c
@@ -310,9 +308,7 @@ def grid(
     if shear:
         edges += [np.column_stack([a, c]), np.column_stack([b, d])]
         weight += [np.full(len(a), kd), np.full(len(a), kd)]
-    area = np.zeros(nx * ny)
-    for k in range(4):
-        np.add.at(area, faces[:, k], 0.25 * hx * hy)
+    area = np.bincount(faces.T.reshape(-1), weights=np.full(faces.size, 0.25 * hx * hy), minlength=nx * ny)
     return ClothNetwork(
         positions=x,
         edges=np.concatenate(edges).astype(np.int64),
