@@ -11,8 +11,9 @@ Every case is a function of a fresh temporary folder and an expectation:
   ``pattern`` on stderr and no traceback -- "clear error"; exit 0 is "accepted silently".
 
 The cases live in ``tests/hostile_api.py`` (array API, builders), ``tests/hostile_run.py`` (simulator, solver,
-non-finite guard), ``tests/hostile_scenes.py`` (scene files, command line) and ``tests/hostile_files.py`` (output
-files, locks, signals, mesh and USD files), on the framework of ``tests/hostile_core.py``.
+non-finite guard, statics and stability), ``tests/hostile_scenes.py`` (scene files, command line, sweeps),
+``tests/hostile_files.py`` (output files, locks, signals, mesh and USD files) and ``tests/hostile_usd.py`` (USD
+primvars, stage metadata, transforms, mesh colliders), on the framework of ``tests/hostile_core.py``.
 
 ``python tests/hostile.py`` runs every group in a child process (a case that kills the interpreter is "crash", one
 that runs past its time limit -- ``HOSTILE_TIMEOUT`` seconds, 120 by default -- "hang") and prints the table of
@@ -36,7 +37,7 @@ from pathlib import Path
 from hostile_core import CASES, ENV, ROOT, Case, Cli, Err
 
 # The catalogue, one module per theme, imported in the order of the table; each registers its cases in CASES.
-CATALOGUE = ("hostile_api", "hostile_run", "hostile_scenes", "hostile_files")
+CATALOGUE = ("hostile_api", "hostile_run", "hostile_scenes", "hostile_files", "hostile_usd")
 for _name in CATALOGUE:
     importlib.import_module(_name)
 

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import warp as wp
 
-from ..core.checks import real
+from ..core.checks import face_array, real
 from ..core.model import StateArrays
 from .colliders import NodeContact, contact_response, node_contact, node_depths
 from .keyframes import check_keyframes, pose
@@ -53,19 +53,13 @@ class MeshCollider:
     def __post_init__(self):
         self.times, self.points = check_keyframes(f"MeshCollider {self.name!r}", self.times, self.points)
         tri = np.asarray(self.triangles)
-        if tri.ndim != 2 or tri.shape[1] != 3 or tri.dtype.kind not in "iu" or len(tri) == 0:
+        if tri.ndim != 2 or tri.shape[1] != 3 or len(tri) == 0:
             raise ValueError(
                 f"MeshCollider {self.name!r}: triangles must be a non-empty (f, 3) integer array, "
                 f"got {tri.shape} {tri.dtype}"
             )
         n = self.points.shape[1]
-        bad = np.flatnonzero((tri < 0).any(axis=1) | (tri >= n).any(axis=1))
-        if len(bad):
-            raise ValueError(
-                f"MeshCollider {self.name!r}: triangles[{bad[0]}] = {tri[bad[0]].tolist()}: vertex index "
-                f"out of range [0, {n})"
-            )
-        self.triangles = tri.astype(np.int64)
+        self.triangles = face_array(f"MeshCollider {self.name!r}: triangles", tri, n, element="vertex")
         real(f"MeshCollider {self.name!r}.friction", self.friction, minimum=0.0)
         real(f"MeshCollider {self.name!r}.thickness", self.thickness, minimum=0.0)
 

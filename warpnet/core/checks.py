@@ -202,14 +202,14 @@ def per_element(name: str, value, count: int, *, minimum: float = 0.0, strict: b
     return arr
 
 
-def face_array(name: str, value, node_count: int) -> np.ndarray:
-    """(f, 3) triangles or (f, 4) quads of node indices in [0, node_count), as int64."""
+def face_array(name: str, value, node_count: int, *, element: str = "node") -> np.ndarray:
+    """(f, 3) triangles or (f, 4) quads of ``element`` (node, vertex) indices in [0, node_count), as int64."""
     arr = np.asarray(value)
     if arr.ndim != 2 or arr.shape[1] not in (3, 4) or not np.issubdtype(arr.dtype, np.integer):
         raise ValueError(f"{name}: expected an integer array of shape (f, 3) or (f, 4), got {arr.shape} {arr.dtype}")
     bad = np.flatnonzero((arr < 0).any(axis=1) | (arr >= node_count).any(axis=1))
     if len(bad):
-        raise ValueError(f"{name}[{bad[0]}] = {arr[bad[0]].tolist()}: node index out of range [0, {node_count})")
+        raise ValueError(f"{name}[{bad[0]}] = {arr[bad[0]].tolist()}: {element} index out of range [0, {node_count})")
     return arr.astype(np.int64)
 
 

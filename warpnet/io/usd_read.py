@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.checks import as_float_array, polygons
+from . import usd_checks
 
 __all__ = ["SourceMesh", "open_stage", "read_animated_mesh", "read_mesh_prims", "read_points", "read_xform_track"]
 
@@ -88,10 +89,9 @@ def error_gist(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[:300]}" if text else type(exc).__name__
 
 
-def time_origin(stage) -> tuple[float, float]:
-    """(start time code, time codes per second) of ``stage`` (module docstring)."""
-    start = stage.GetStartTimeCode() if stage.HasAuthoredMetadata("startTimeCode") else 0.0
-    return float(start), float(stage.GetTimeCodesPerSecond())
+def time_origin(stage, label: str | None = None) -> tuple[float, float]:
+    """(start time code, time codes per second) of ``stage`` (module docstring), checked (finite; a rate > 0)."""
+    return usd_checks.time_origin(stage, label or stage.GetRootLayer().identifier)
 
 
 def _mesh_prim(stage, label: str, prim_path: str | None):
@@ -108,17 +108,33 @@ def _mesh_prim(stage, label: str, prim_path: str | None):
     return prim
 
 
-def _to_world(stage, prim, t) -> np.ndarray:
-    UsdGeom = _pxr().UsdGeom
-    m = np.asarray(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t), dtype=np.float64)
-    return m @ np.diag([*([UsdGeom.GetStageMetersPerUnit(stage)] * 3), 1.0])
+def _topology(label: str, prim, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points (n, 3) local, face counts, face indices) of a Mesh prim at ``t``: present, points finite within
+    float32, faces valid polygons (the one check of the cloth and the collider readers)."""
+    mesh = _pxr().UsdGeom.Mesh(prim)
+    pts, counts, idx = (
+        a.Get(t) for a in (mesh.GetPointsAttr(), mesh.GetFaceVertexCountsAttr(), mesh.GetFaceVertexIndicesAttr())
+    )
+    if pts is None or counts is None or idx is None:
+        raise ValueError(f"{label}: mesh {prim.GetPath()} lacks points, faceVertexCounts or faceVertexIndices")
+    # checked before the transform, which would smear one inf over the point's other coordinates
+    when = usd_checks.at(t, mesh.GetPointsAttr().GetTimeSamples())
+    pts = as_float_array(f"{label}: mesh {prim.GetPath()}{when}: points", np.reshape(pts, (-1, 3)), (-1, 3))
+    counts, idx = polygons(f"{label}: mesh {prim.GetPath()}", counts, idx, len(pts))
+    return pts, counts, idx
 
 
-def _apply(m: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    return pts @ m[:3, :3] + m[3, :3]
+def _to_world(stage, prim, t, label: str) -> np.ndarray:
+    return usd_checks.world_matrix(stage, prim, t, label)
 
 
-def _uv(prim) -> tuple | None:
+def _apply(m: np.ndarray, pts: np.ndarray, label: str = "", what: str = "points") -> np.ndarray:
+    return usd_checks.world_points(label, what, m, pts)
+
+
+def _uv(label: str, prim, counts: dict) -> tuple | None:
+    """(values (k, 2) float32, indices or None, interpolation) of the mesh's ``primvars:st`` (or its first
+    texCoord2f[] primvar), checked (:func:`~warpnet.io.usd_checks.primvar`)."""
     UsdGeom, Sdf = _pxr().UsdGeom, _pxr().Sdf
     api = UsdGeom.PrimvarsAPI(prim)
     pv = api.GetPrimvar("st")
@@ -129,12 +145,8 @@ def _uv(prim) -> tuple | None:
         )
     if pv is None or pv.Get() is None:
         return None
-    idx = pv.GetIndices() if pv.IsIndexed() else None
-    return (
-        np.asarray(pv.Get(), dtype=np.float32).reshape(-1, 2),
-        None if idx is None else np.asarray(idx, dtype=np.int64),
-        str(pv.GetInterpolation()),
-    )
+    values, idx, interp = usd_checks.primvar(f"{label}: mesh {prim.GetPath()}", pv, counts, 2)
+    return values.astype(np.float32), idx, interp
 
 
 def read_mesh_prims(path: str | os.PathLike, prim_paths=None) -> tuple[list[SourceMesh], list[np.ndarray]]:
@@ -151,15 +163,8 @@ def read_mesh_prims(path: str | os.PathLike, prim_paths=None) -> tuple[list[Sour
     for p in paths:
         prim = _mesh_prim(stage, label, p)
         mesh = px.UsdGeom.Mesh(prim)
-        pts, counts, idx = (
-            a.Get(t) for a in (mesh.GetPointsAttr(), mesh.GetFaceVertexCountsAttr(), mesh.GetFaceVertexIndicesAttr())
-        )
-        if pts is None or counts is None or idx is None:
-            raise ValueError(f"{label}: mesh {prim.GetPath()} lacks points, faceVertexCounts or faceVertexIndices")
-        # checked before the transform, which would smear one inf over the point's other coordinates
-        pts = as_float_array(f"{label}: mesh {prim.GetPath()}: points", np.reshape(pts, (-1, 3)), (-1, 3))
-        counts, idx = polygons(f"{label}: mesh {prim.GetPath()}", counts, idx, len(pts))
-        m = _to_world(stage, prim, t)
+        pts, counts, idx = _topology(label, prim, t)
+        m = _to_world(stage, prim, t, label)
         normals = (
             "primvars:normals"
             if px.UsdGeom.PrimvarsAPI(prim).HasPrimvar("normals")
@@ -177,10 +182,10 @@ def read_mesh_prims(path: str | os.PathLike, prim_paths=None) -> tuple[list[Sour
                 face_indices=idx,
                 offset=offset,
                 to_world=m,
-                uv=_uv(prim),
+                uv=_uv(label, prim, usd_checks.element_counts(len(pts), counts)),
                 normals_name=normals,
-                points=_apply(m, pts),
-                up_axis=str(px.UsdGeom.GetStageUpAxis(stage)),
+                points=_apply(m, pts, f"{label}: mesh {prim.GetPath()}"),
+                up_axis=usd_checks.up_axis(stage, label),
                 left_handed=mesh.GetOrientationAttr().Get() == px.UsdGeom.Tokens.leftHanded,
             )
         )
@@ -209,9 +214,13 @@ def pinned_points(
         if not (pv and pv.HasAuthoredValue()):
             have = [p.GetPrimvarName() for p in px.UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithAuthoredValues()]
             raise ValueError(f"{label}: no primvar {primvar!r} (primvars: {', '.join(have) or 'none'})")
-        val = np.asarray(pv.ComputeFlattened(), dtype=np.float64).reshape(-1)
-        interp = pv.GetInterpolation()
-        on = val > 0
+        counts = usd_checks.element_counts(source.point_count, source.face_counts)
+        values, indices, interp = usd_checks.primvar(label, pv, counts, 1)
+        if (pv.GetElementSize() or 1) != 1:
+            raise ValueError(
+                f"{label}: primvar {primvar!r}: elementSize {pv.GetElementSize()}: pins need one value each"
+            )
+        on = (values[:, 0] if indices is None else values[indices, 0]) > 0
         if interp in ("vertex", "varying"):
             hit = np.flatnonzero(on)
         elif interp == "faceVarying":
@@ -228,7 +237,13 @@ def pinned_points(
         if subset not in subs:
             raise ValueError(f"{label}: no GeomSubset {subset!r} (subsets: {', '.join(subs) or 'none'})")
         s = subs[subset]
-        idx = np.asarray(s.GetIndicesAttr().Get(), dtype=np.int64)
+        raw = s.GetIndicesAttr().Get()
+        idx = np.asarray(raw if raw is not None else [])
+        if idx.size and idx.dtype.kind not in "iu":
+            raise ValueError(f"{label}: GeomSubset {subset!r} indices: expected integers, got {idx.dtype}")
+        idx = idx.astype(np.int64).reshape(-1)
+        if not len(idx):
+            raise ValueError(f"{label}: GeomSubset {subset!r} has no indices: it pins nothing")
         kind = s.GetElementTypeAttr().Get()
         if kind == "face":
             bad = np.flatnonzero((idx < 0) | (idx >= len(source.face_counts)))
@@ -251,15 +266,7 @@ def pinned_points(
     return np.unique(np.concatenate(out)) if out else np.zeros(0, dtype=np.int64)
 
 
-def _xform_times(prim) -> set[float]:
-    """Time codes at which ``prim``'s world transform is sampled (its own and its ancestors' xform ops)."""
-    UsdGeom = _pxr().UsdGeom
-    times: set[float] = set()
-    while prim and not prim.IsPseudoRoot():
-        if prim.IsA(UsdGeom.Xformable):
-            times.update(UsdGeom.Xformable(prim).GetTimeSamples())
-        prim = prim.GetParent()
-    return times
+_xform_times = usd_checks.xform_times
 
 
 def read_animated_mesh(path: str | os.PathLike, prim_path: str | None = None):
@@ -275,8 +282,8 @@ def read_animated_mesh(path: str | os.PathLike, prim_path: str | None = None):
     mesh = px.UsdGeom.Mesh(prim)
     codes = sorted(set(mesh.GetPointsAttr().GetTimeSamples()) | _xform_times(prim))
     codes = codes or [px.Usd.TimeCode.Default()]
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(), dtype=np.int64)
-    idx = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
+    start, tcps = time_origin(stage, label)
+    _, counts, idx = _topology(label, prim, codes[0])
     tris = fan_triangulate(idx, counts)
     if mesh.GetOrientationAttr().Get() == px.UsdGeom.Tokens.leftHanded:
         tris = tris[:, ::-1].copy()
@@ -285,12 +292,13 @@ def read_animated_mesh(path: str | os.PathLike, prim_path: str | None = None):
         pts = mesh.GetPointsAttr().Get(tc)
         if pts is None:
             raise ValueError(f"{label}: mesh {prim.GetPath()} has no points")
-        at = "" if tc == px.Usd.TimeCode.Default() else f" at time code {float(tc):g}"
-        pts = as_float_array(f"{label}: mesh {prim.GetPath()}{at}: points", np.reshape(pts, (-1, 3)), (-1, 3))
-        frames.append(_apply(_to_world(stage, prim, tc), pts))
+        what = f"mesh {prim.GetPath()}{usd_checks.at(tc)}: points"
+        pts = as_float_array(f"{label}: {what}", np.reshape(pts, (-1, 3)), (-1, 3))
+        if len(pts) <= idx.max(initial=-1):
+            raise ValueError(f"{label}: {what}: {len(pts)} points, but faceVertexIndices reach {idx.max()}")
+        frames.append(_apply(_to_world(stage, prim, tc, label), pts, label, what))
     if len({len(f) for f in frames}) != 1:
         raise ValueError(f"{label}: mesh {prim.GetPath()}: the point count changes over time (not supported)")
-    start, tcps = time_origin(stage)
     times = np.array([0.0 if tc == px.Usd.TimeCode.Default() else (float(tc) - start) / tcps for tc in codes])
     return times, np.stack(frames), tris, prim.GetName()
 
@@ -304,9 +312,9 @@ def read_xform_track(path: str | os.PathLike, prim_path: str):
     if not prim or not prim.IsA(px.UsdGeom.Xformable):
         raise ValueError(f"{label}: no Xformable prim at {prim_path!r}")
     codes = sorted(_xform_times(prim)) or [px.Usd.TimeCode.Default()]
-    start, tcps = time_origin(stage)
+    start, tcps = time_origin(stage, label)
     times = np.array([0.0 if tc == px.Usd.TimeCode.Default() else (float(tc) - start) / tcps for tc in codes])
-    return times, np.stack([_to_world(stage, prim, tc) for tc in codes])
+    return times, np.stack([_to_world(stage, prim, tc, label) for tc in codes])
 
 
 def identifier(name: str) -> str:
