@@ -108,10 +108,10 @@ class NodeAverage:
 
     def patches(self) -> list[np.ndarray]:
         """The nodes of each node's triangles (its energy's support), for sparsity patterns."""
-        t = np.repeat(np.arange(len(self.triangles)), 3)
-        order = np.argsort(self.corner_node, kind="stable")
-        split = np.searchsorted(self.corner_node[order], np.arange(self.node_count + 1))
-        return [np.unique(self.triangles[t[order[split[i] : split[i + 1]]]]) for i in range(self.node_count)]
+        n = self.node_count
+        pair_j = self.triangles[np.repeat(np.arange(len(self.triangles)), 3)].reshape(-1)  # corner node's triangle
+        key = np.unique(np.repeat(self.corner_node, 3) * n + pair_j)
+        return np.split(key % n, np.searchsorted(key // n, np.arange(1, n))) if n else []
 
     def stiffness_rows(self, b: np.ndarray) -> np.ndarray:
         """Gershgorin row sums (n, 3) [N/m] of K = sum_n A_n B_n^T C_n B_n, B_n = sum_T (A_T/3)/A_n B_T the node

@@ -198,10 +198,11 @@ class PlateBending(SheetTerm):
 
     def element_nodes(self) -> list[np.ndarray]:
         """Node sets of the term's elements (a triangle and its stencil), for sparsity patterns."""
-        return [
-            np.union1d(self.triangles[t], self.stencil_node[self.stencil_start[t] : self.stencil_start[t + 1]])
-            for t in range(self.count)
-        ]
+        rows = np.concatenate([self._rows(), np.repeat(np.arange(self.count), 3)])
+        nodes = np.concatenate([self.stencil_node, self.triangles.reshape(-1)])
+        n = int(nodes.max()) + 1 if len(nodes) else 1
+        key = np.unique(rows * n + nodes)  # by triangle, then node: each triangle's union of nodes, sorted
+        return np.split(key % n, np.searchsorted(key // n, np.arange(1, self.count))) if self.count else []
 
     def stiffness_rows(self, x: np.ndarray) -> np.ndarray:
         """Gershgorin row sums sum_j |K_ij| [N/m] of the rest tangent stiffness, per node and component (n, 3)."""
