@@ -124,28 +124,34 @@ def load_reference() -> tuple[np.ndarray, np.ndarray]:
     return d[:, 0], d[:, 1]
 
 
-def beam_network(network: str = "box", constants: str = "calibrated", segments: int | None = None):
-    """The beam network of the run and its calibration (None for the printed constants)."""
-    target = dict(EA=PAPER_E * PAPER_A, EI=PAPER_E * PAPER_I, rhoA=PAPER_MASS / PAPER_LENGTH)
+def _beam_args(network: str, constants: str, segments: int | None) -> int | None:
+    """Check the beam's arguments (before anything is built); returns ``segments`` as an int or None."""
     if network not in ("box", "chain"):
         raise ValueError(f"network = {network!r}: expected 'box' or 'chain'")
     if segments is not None:
         segments = count("segments", segments, minimum=1, maximum=MAX_SEGMENTS)
+    if constants not in ("calibrated", "printed"):
+        raise ValueError(f"constants = {constants!r}: expected 'calibrated' or 'printed'")
+    most = MAX_CALIBRATED[network]
+    if constants == "calibrated" and segments is not None and segments > most:
+        raise ValueError(
+            f"segments = {segments}: the calibration solves dense statics, its time grows as segments^3 "
+            f"(about 1 min for 60 boxes or 400 chain segments on one CPU core); at most {most} for a "
+            f"{network} beam, or use constants='printed' (--constants printed)"
+        )
+    return segments
+
+
+def beam_network(network: str = "box", constants: str = "calibrated", segments: int | None = None):
+    """The beam network of the run and its calibration (None for the printed constants)."""
+    target = dict(EA=PAPER_E * PAPER_A, EI=PAPER_E * PAPER_I, rhoA=PAPER_MASS / PAPER_LENGTH)
+    segments = _beam_args(network, constants, segments)
     if network == "box":
         net = box_beam(segments or 18)
     else:
         net = chain_beam(segments or 40)
     if constants == "printed":
         return net, None
-    if constants != "calibrated":
-        raise ValueError(f"constants = {constants!r}: expected 'calibrated' or 'printed'")
-    most = MAX_CALIBRATED[network]
-    if segments is not None and segments > most:
-        raise ValueError(
-            f"segments = {segments}: the calibration solves dense statics, its time grows as segments^3 "
-            f"(about 1 min for 60 boxes or 400 chain segments on one CPU core); at most {most} for a "
-            f"{network} beam, or use constants='printed' (--constants printed)"
-        )
     cal = calibrate_beam(net, **target)
     return cal.network, cal
 
@@ -174,6 +180,49 @@ def run_spin_up(
     ``integrator`` is one of :data:`INTEGRATORS`; the default step ``dt`` is half the explicit stability limit for
     symplectic Euler and the paper's 1e-3 s for the semi-implicit Runge-Kutta schemes.
     """
+    run = spin_up_settings(
+        network,
+        constants,
+        segments=segments,
+        integrator=integrator,
+        dt=dt,
+        duration=duration,
+        sample_dt=sample_dt,
+        omega=omega,
+        ramp=ramp,
+        device=device,
+        usd=usd,
+        plot=plot,
+        overwrite=overwrite,
+        progress=progress,
+    )
+    with OutputFolder(out_dir) if out_dir is not None else contextlib.nullcontext() as folder:
+        return _run(run, folder)
+
+
+def spin_up_settings(
+    network: str = "box",
+    constants: str = "calibrated",
+    *,
+    segments: int | None = None,
+    integrator: str = "symplectic-euler",
+    dt: float | None = None,
+    duration: float = 20.0,
+    sample_dt: float = 0.01,
+    omega: float = 6.0,
+    ramp: float = 15.0,
+    device=None,
+    usd: bool = True,
+    plot: bool = True,
+    overwrite: bool = False,
+    progress: bool = False,
+) -> _Run:
+    """The checked settings of a :func:`run_spin_up` (its arguments but ``out_dir``), nothing built or run: a bad
+    value raises ``ValueError`` naming it (a sweep checks its variants so before the first runs)."""
+    for name, flag in (("usd", usd), ("plot", plot), ("overwrite", overwrite), ("progress", progress)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise ValueError(f"{name} = {flag!r}: expected true or false")
+    segments = _beam_args(network, constants, segments)
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator = {integrator!r}: expected one of {', '.join(INTEGRATORS)}")
     sample_dt = real("sample_dt", sample_dt, minimum=0.0, strict=True, device=False)
@@ -184,7 +233,7 @@ def run_spin_up(
             f"duration = {duration:g} s: {n:.4g} samples of sample_dt = {sample_dt:g} s; a run takes 1 "
             f"to {MAX_FRAMES:,}"
         )
-    run = _Run(
+    return _Run(
         network=network,
         constants=constants,
         segments=segments,
@@ -199,8 +248,6 @@ def run_spin_up(
         overwrite=overwrite,
         progress=progress,
     )
-    with OutputFolder(out_dir) if out_dir is not None else contextlib.nullcontext() as folder:
-        return _run(run, folder)
 
 
 @dataclass(frozen=True)
