@@ -59,10 +59,20 @@ def built(n: int, device) -> tuple:
     return _BUILT[key]
 
 
-def _warpnet_drape_sim(n, device, variant: str, accumulate: str = "scatter", edge_pass: bool = False, **solver_kw):
+def _warpnet_drape_sim(
+    n,
+    device,
+    variant: str,
+    accumulate: str = "scatter",
+    edge_pass: bool = False,
+    integrator: str = "explicit",
+    steps: int = 5,
+    **solver_kw,
+):
     """variant: "none" (no self-contact), "list" (the Verlet list, default) or "grid" (a grid every pass);
     ``edge_pass`` runs the edge kernel over the sheet's force-free edges (as before the solver left it out);
-    ``solver_kw`` go to the solver (``fuse``)."""
+    ``integrator`` "implicit" takes ``steps`` steps of :class:`~warpnet.integrators.ImplicitSolver` a frame;
+    ``solver_kw`` go to the solver (``fuse``; implicit: ``tol``, ``scheme``, ...)."""
     sc, model, solver, sim, build_s = built(n, device)
     contact = next(t for t in solver.force_terms if isinstance(t, SelfContact))
     colliders = next(t for t in solver.post_step if isinstance(t, Colliders))
@@ -78,12 +88,21 @@ def _warpnet_drape_sim(n, device, variant: str, accumulate: str = "scatter", edg
             neighbor_list=variant == "list",
         )
         forces, post = [contact], [contact.correct, colliders]
-    solver = warpnet.SemiImplicitSolver(model, force_terms=forces, post_step=post, accumulate=accumulate, **solver_kw)
+    dt, substeps = sim.dt, sim.substeps
+    if integrator == "implicit":
+        from warpnet.integrators import ImplicitSolver
+
+        solver = ImplicitSolver(model, force_terms=forces, post_step=post, **solver_kw)
+        dt, substeps = 1.0 / (FPS * steps), steps
+    else:
+        solver = warpnet.SemiImplicitSolver(
+            model, force_terms=forces, post_step=post, accumulate=accumulate, **solver_kw
+        )
     if edge_pass:
         solver._zero_edges = False
     info = dict(engine="warpnet", self_contact=variant, accumulate=accumulate, edge_pass=edge_pass, **solver_kw)
-    info["scene_build_s"] = build_s
-    sim = warpnet.Simulator(model, dt=sim.dt, substeps=sim.substeps, solver=solver, check_finite=False)
+    info.update(integrator=integrator, scene_build_s=build_s)
+    sim = warpnet.Simulator(model, dt=dt, substeps=substeps, solver=solver, check_finite=False)
     return sim, contact, colliders, info
 
 
@@ -123,6 +142,8 @@ def warpnet_drapes(n: int, device, configs: list, frames: int, cap_s: float) -> 
                 r["neighbor_list"] = st
         if len(t) / FPS >= 2.99:
             r["drape_coefficient"] = drape_coefficient(x)
+        if hasattr(sim.solver, "cg_stats"):
+            r["cg"] = sim.solver.cg_stats()
         out.append(r)
     return out
 
@@ -202,7 +223,10 @@ def cloth_substeps(n: int, policy: str, device, variants: list, substeps: int, r
 def _drape_entries(args, n: int, first: bool) -> list:
     """warpnet's default drape and Newton's at n x n (the cloth substeps after the first size)."""
     frames = int(3 * FPS) if n in args.full_drape else args.frames
-    entries = [("drape", warpnet_drapes, (n, args.device, [dict(variant="none"), dict(variant="list")], frames))]
+    configs = [dict(variant="none"), dict(variant="list")]
+    for steps in args.implicit_steps:
+        configs += [dict(variant=v, integrator="implicit", steps=steps) for v in ("none", "list")]
+    entries = [("drape", warpnet_drapes, (n, args.device, configs, frames))]
     if not args.no_newton:
         newton_cfg = [("vbd", False), ("vbd", True), ("semi_implicit", False)]
         entries.append(("drape", newton_drapes, (n, args.device, newton_cfg, frames)))
@@ -249,6 +273,9 @@ def main(argv=None) -> int:
         help="extra no-self-contact drape configurations as JSON solver kwargs",
     )
     p.add_argument("--frames", type=int, default=6, help="frames of the timed (not full) drape runs")
+    p.add_argument(
+        "--implicit-steps", type=int, nargs="*", default=[5, 10], help="implicit integrator: steps per frame"
+    )
     p.add_argument("--substeps", type=int, default=200, help="cloth table: substeps per timed frame")
     p.add_argument("--repeats", type=int, default=7, help="cloth table: timed frames")
     p.add_argument("--no-newton", action="store_true")
@@ -324,7 +351,9 @@ def print_summary(results: dict) -> None:
         ref = vbd.get((r["n"], r["self_contact"] != "none"))
         if ref:
             extra += f" {r['s_per_sim_s'] / ref:.2f}x VBD"
-        opts = {k: r[k] for k in ("accumulate", "edge_pass") if k in r}
+        opts = {k: r[k] for k in ("accumulate", "edge_pass", "integrator") if k in r}
+        if "cg" in r:
+            extra += f" cg {r['cg']['iterations_mean']:.1f}"
         print(
             f"drape {r['n']:5d} {r['engine']:20s} sc={r['self_contact']:5s} {opts!s:62s} {r['us_per_substep']:9.1f} us"
             f" x {r['substeps_per_frame']:5d} = {r['s_per_sim_s']:8.2f} s/sim-s ({r['frames']} fr){extra}"

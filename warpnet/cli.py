@@ -18,7 +18,8 @@ import warnings
 from pathlib import Path
 
 SPIN_UP = "spin-up-beam"
-BEAM_OPTIONS = ("network", "segments", "constants", "integrator", "dt", "duration", "no_usd", "no_plot")
+BEAM_OPTIONS = ("network", "segments", "constants", "dt", "duration", "no_usd", "no_plot")
+SCENE_INTEGRATORS = ("explicit", "implicit")
 CLOTH_OPTIONS = ("resolution", "frames", "start_frame")
 
 
@@ -76,11 +77,13 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="calibrated from static tests (default) or the paper's printed section-5 law",
     )
-    beam.add_argument(
+    run.add_argument(
         "--integrator",
-        choices=INTEGRATORS,
+        choices=(*INTEGRATORS, *SCENE_INTEGRATORS),
         default=None,
-        help="symplectic-euler (default) or Payre's semi-implicit Runge-Kutta of order 1, 2 or 4 (docs/integrators.md)",
+        help=f"{SPIN_UP}: symplectic-euler (default) or Payre's semi-implicit Runge-Kutta of order 1, 2 or 4; cloth "
+        "scenes: explicit (symplectic Euler, the scene's substeps) or implicit (backward Euler, 5 steps per 1/30 s "
+        "frame); docs/integrators.md",
     )
     beam.add_argument(
         "--dt",
@@ -168,6 +171,8 @@ def _run_spin_up(args) -> int:
     given = _given(args, CLOTH_OPTIONS)
     if given:
         raise UsageError(f"{', '.join(given)}: only for cloth scenes, not for {SPIN_UP}")
+    if args.integrator in SCENE_INTEGRATORS:
+        raise UsageError(f"--integrator {args.integrator}: for cloth scenes; {SPIN_UP} takes {', '.join(INTEGRATORS)}")
     result = run_spin_up(
         args.network or "box",
         args.constants or "calibrated",
@@ -198,6 +203,12 @@ def _run_scene(args) -> int:
     if path.is_dir():
         raise UsageError(f"scene {args.scene!r} is a folder: give a .toml scene file or a built-in scene name")
     sc = scenes.load_scene(path) if path.suffix == ".toml" or path.exists() else scenes.builtin_scene(args.scene)
+    if args.integrator is not None:
+        if args.integrator not in SCENE_INTEGRATORS:
+            raise UsageError(f"--integrator {args.integrator}: for {SPIN_UP}; a cloth scene takes explicit or implicit")
+        # the scene's own substeps are for its own integrator: the other one takes its default step
+        if args.integrator != sc.integrator["kind"]:
+            sc = sc.with_overrides({"integrator.kind": args.integrator, "integrator.dt": "auto"})
     overrides = {}
     if args.resolution is not None:
         overrides["resolution"] = args.resolution

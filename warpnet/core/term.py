@@ -5,7 +5,7 @@ the plate's moment), evaluated with the edges and elbows. warpnet's are :class:`
 and :class:`~warpnet.core.plate.PlateBending`; docs/architecture.md shows how a new one joins.
 
 The explicit step needs :meth:`Term.launch` (forces and the state per element); the implicit step
-(:class:`~warpnet.integrators.ImplicitEulerSolver`) also needs the tangent stiffness: :meth:`Term.tangent`, the
+(:class:`~warpnet.integrators.ImplicitSolver`) also needs the tangent stiffness: :meth:`Term.tangent`, the
 product K d of a symmetric positive semi-definite K (the Gauss-Newton part of -dF/dX, or the exact tangent where
 that is definite), and :meth:`Term.tangent_blocks`, its 3 x 3 diagonal blocks (a block-Jacobi preconditioner).
 """

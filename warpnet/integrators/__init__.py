@@ -1,6 +1,6 @@
 """Integrators beyond the default symplectic Euler (:class:`~warpnet.SemiImplicitSolver`): backward Euler for
-large steps on every term (:class:`ImplicitEulerSolver`)."""
+large steps on every term (:class:`ImplicitSolver`)."""
 
-from .implicit import ImplicitEulerSolver
+from .implicit import ImplicitSolver
 
-__all__ = ["ImplicitEulerSolver"]
+__all__ = ["ImplicitSolver"]

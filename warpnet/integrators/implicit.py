@@ -15,7 +15,7 @@ block-Jacobi-preconditioned conjugate gradients (``warp.optim.linear.cg``): a pr
 per element with atomic adds, as for the forces. Pinned and driven nodes (1/m = 0) are not unknowns; drivers and
 post-step terms (colliders) act after the step as they do after an explicit one, and force terms (wind,
 self-contact) are evaluated at each iterate, so they are explicit within the Newton step unless they give a
-``tangent`` (see :class:`ImplicitEulerSolver`).
+``tangent`` (see :class:`ImplicitSolver`).
 
 Backward Euler is unconditionally stable for the linearised system and damps what it cannot resolve (a mode of
 frequency omega loses a fraction ~ (omega h)^2 / 2 of its amplitude per step); a settled drape is an exact fixed
@@ -36,18 +36,19 @@ from ..core.network_tangent import network_tangent, network_tangent_blocks
 from ..core.solver import SemiImplicitSolver
 from .implicit_kernels import (
     _apply_operator,
+    _base,
     _finish,
+    _history_check,
     _invert_blocks,
     _mask,
     _precondition,
     _predict,
     _residual,
-    _start,
     _update,
 )
 
 
-class ImplicitEulerSolver(SemiImplicitSolver):
+class ImplicitSolver(SemiImplicitSolver):
     """Backward Euler (module docstring) with the interface of :class:`~warpnet.SemiImplicitSolver`: ``step``,
     ``advance``, ``refresh``, ``graph_capturable``; usable as ``Simulator(model, dt=..., solver=...)``.
 
@@ -68,12 +69,17 @@ class ImplicitEulerSolver(SemiImplicitSolver):
         *,
         force_terms=(),
         post_step=(),
+        scheme: str = "bdf2",
         newton_iterations: int = 1,
         tol: float = 1e-3,
         maxiter: int = 200,
     ):
         super().__init__(model, force_terms=force_terms, post_step=post_step, accumulate="scatter")
         self._reset_forces = False  # the force buffer is filled afresh at every iterate
+        if scheme not in ("euler", "bdf2"):
+            raise ValueError(f"scheme = {scheme!r}: expected 'bdf2' (second order, default) or 'euler' (first order)")
+        self.scheme = scheme
+        """"bdf2" (second order) or "euler" (backward Euler, first order)."""
         self.newton_iterations = count("newton_iterations", newton_iterations, minimum=1, maximum=100)
         self.tol = positive("tol", tol)
         if self.tol >= 1.0:
@@ -85,8 +91,14 @@ class ImplicitEulerSolver(SemiImplicitSolver):
         self._velocity, self._rhs, self._dv, self._stiff_x, self._masked = (vec() for _ in range(5))
         self._inv_blocks = wp.zeros(n, dtype=wp.mat33, device=dev)
         self._trial = model.state()
-        """The Newton iterate (X^k, V^k) as a State, its T, M and term states scratch."""
-        self._trial.velocities = self._velocity
+        """The Newton iterate (X^k, V^k) at the end of the step as a State, its T, M and term states scratch."""
+        self._base = model.state()
+        """The base (X_b, V_b) of the backward-Euler form: (X_n, V_n), or BDF2's combination of two steps."""
+        self._valid = wp.zeros(1, dtype=int, device=dev)
+        if self.scheme == "bdf2":
+            self._prev_x, self._prev_v, self._last_x, self._last_v = (vec() for _ in range(4))
+        else:
+            self._prev_x = self._prev_v = self._last_x = self._last_v = self._velocity  # not read
         self._dt = 0.0
         self._stats = wp.zeros(4, dtype=int, device=dev)
         self._tangent_terms = [t for t in self.force_terms if callable(getattr(t, "tangent", None))]
@@ -121,28 +133,39 @@ class ImplicitEulerSolver(SemiImplicitSolver):
         model = self.model
         model.check_substep(state_in, state_out, dt)
         dev, n, nodes = model.device, model.node_count, model.node_params
-        self._dt = h = float(dt)
-        trial = self._trial
+        bdf2 = self.scheme == "bdf2"
+        self._dt = h = float(dt) * (2.0 / 3.0 if bdf2 else 1.0)  # the step of the backward-Euler form
+        trial, base = self._trial, self._base
         trial.tension_offset, trial.moment_offset = state_in.tension_offset, state_in.moment_offset
-        wp.launch(_start, dim=n, inputs=[nodes, state_in.arrays], outputs=[self._velocity], device=dev)
+        if bdf2:
+            self._valid.fill_(1)
+            inputs = [state_in.arrays, self._last_x, self._last_v]
+            wp.launch(_history_check, dim=n, inputs=inputs, outputs=[self._valid], device=dev)
+        inputs = [state_in.arrays, self._prev_x, self._prev_v, self._valid, int(bdf2), float(dt)]
+        outputs = [base.positions, base.velocities, self._velocity]
+        wp.launch(_base, dim=n, inputs=inputs, outputs=outputs, device=dev)
         for _ in range(self.newton_iterations):
-            wp.launch(
-                _predict, dim=n, inputs=[state_in.arrays, self._velocity, h], outputs=[trial.positions], device=dev
-            )
+            inputs = [base.arrays, self._velocity, h, wp.float64(dt), state_in.time]
+            wp.launch(_predict, dim=n, inputs=inputs, outputs=[trial.arrays], device=dev)
             self.internal_forces(trial, self.forces)
             for term in self.force_terms:
                 term(model, trial, self.forces)
-            inputs = [nodes, state_in.arrays, self._velocity, self.forces, h]
+            inputs = [nodes, base.arrays, self._velocity, self.forces, h]
             wp.launch(_residual, dim=n, inputs=inputs, outputs=[self._rhs, self._dv], device=dev)
             self._preconditioner(trial, h)
             self._solve()
             wp.launch(_update, dim=n, inputs=[nodes, self._dv], outputs=[self._velocity], device=dev)
-        inputs = [nodes, state_in.arrays, self._velocity, h, wp.float64(dt)]
+        inputs = [nodes, state_in.arrays, base.arrays, self._velocity, h, wp.float64(dt)]
         wp.launch(_finish, dim=n, inputs=inputs, outputs=[state_out.arrays], device=dev)
         for driver in model.drivers:
             driver.apply(state_out)
         for term in self.post_step:
             term(model, state_in, state_out, dt)
+        if bdf2:  # the history of the next step: this step's start, and where it ended
+            wp.copy(self._prev_x, state_in.positions)
+            wp.copy(self._prev_v, state_in.velocities)
+            wp.copy(self._last_x, state_out.positions)
+            wp.copy(self._last_v, state_out.velocities)
 
     def _solve(self) -> None:
         dev = self.model.device

@@ -10,29 +10,73 @@ from ..core.model import NodeParams, StateArrays
 
 
 @wp.kernel
-def _start(
-    # Model:
-    nodes: NodeParams,
+def _history_check(
     # In:
     state: StateArrays,
+    last_positions: wp.array(dtype=wp.vec3),
+    last_velocities: wp.array(dtype=wp.vec3),
     # Out:
+    valid: wp.array(dtype=int),
+):
+    # the history belongs to this state only if the state is where the last step left off (valid preset to 1)
+    i = wp.tid()
+    dx = state.positions[i] - last_positions[i]
+    dv = state.velocities[i] - last_velocities[i]
+    if wp.dot(dx, dx) + wp.dot(dv, dv) != 0.0:
+        valid[0] = 0
+
+
+@wp.kernel
+def _base(
+    # In:
+    state: StateArrays,
+    prev_positions: wp.array(dtype=wp.vec3),
+    prev_velocities: wp.array(dtype=wp.vec3),
+    valid: wp.array(dtype=int),
+    bdf2: int,
+    dt: float,
+    # Out:
+    base_positions: wp.array(dtype=wp.vec3),
+    base_velocities: wp.array(dtype=wp.vec3),
     velocity: wp.array(dtype=wp.vec3),
 ):
+    # Euler: the base is (X_n, V_n). BDF2: ((4 X_n - X_{n-1}) / 3, (4 V_n - V_{n-1}) / 3), the step then 2 dt / 3;
+    # without a history (the first step, or a state that is not where the last step ended) X_{n-1} = X_n - dt V_n,
+    # V_{n-1} = V_n, the history of a uniform motion
     i = wp.tid()
-    velocity[i] = state.velocities[i]  # the first iterate V^0 = V_n (constrained nodes keep it: eq. 28's motion)
+    x = state.positions[i]
+    v = state.velocities[i]
+    bx = x
+    bv = v
+    if bdf2 != 0:
+        xm = x - dt * v
+        vm = v
+        if valid[0] != 0:
+            xm = prev_positions[i]
+            vm = prev_velocities[i]
+        bx = (4.0 * x - xm) / 3.0
+        bv = (4.0 * v - vm) / 3.0
+    base_positions[i] = bx
+    base_velocities[i] = bv
+    velocity[i] = bv  # the first iterate (constrained nodes keep it: their motion of eq. 28)
 
 
 @wp.kernel
 def _predict(
     # In:
-    state: StateArrays,
+    base: StateArrays,
     velocity: wp.array(dtype=wp.vec3),
     dt: float,
+    dt64: wp.float64,
+    time: wp.array(dtype=wp.float64),
     # Out:
-    positions: wp.array(dtype=wp.vec3),
+    trial: StateArrays,
 ):
     i = wp.tid()
-    positions[i] = state.positions[i] + dt * velocity[i]  # X^k = X_n + dt V^k (eq. 42 at the end of the step)
+    trial.positions[i] = base.positions[i] + dt * velocity[i]  # X^k = X_b + h V^k (eq. 42 at the end of the step)
+    trial.velocities[i] = velocity[i]
+    if i == 0:
+        trial.time[0] = time[0] + dt64  # forces at the end of the step (a gust, a moving collider)
 
 
 @wp.kernel
@@ -48,7 +92,7 @@ def _residual(
     rhs: wp.array(dtype=wp.vec3),
     dv: wp.array(dtype=wp.vec3),
 ):
-    # r = m (V_n - V^k) + dt (F(X^k, V^k) + m g - alpha m V^k): eq. (43) at the end of the step, backward Euler
+    # r = m (V_b - V^k) + h (F(X^k, V^k) + m g - alpha m V^k): eq. (43) at the end of the step, backward Euler
     i = wp.tid()
     r = wp.vec3(0.0)
     if nodes.inv_mass[i] > 0.0:
@@ -127,6 +171,7 @@ def _finish(
     nodes: NodeParams,
     # In:
     state: StateArrays,
+    base: StateArrays,
     velocity: wp.array(dtype=wp.vec3),
     dt: float,
     dt64: wp.float64,
@@ -135,9 +180,11 @@ def _finish(
 ):
     i = wp.tid()
     v = wp.vec3(0.0)  # pinned and driven nodes stay put; drivers then write their X, V (eq. 28)
+    x = state.positions[i]
     if nodes.inv_mass[i] > 0.0:
         v = velocity[i]
+        x = base.positions[i] + dt * v  # eq. (42)
     state_out.velocities[i] = v
-    state_out.positions[i] = state.positions[i] + dt * v  # eq. (42)
+    state_out.positions[i] = x
     if i == 0:
         state_out.time[0] = state.time[0] + dt64

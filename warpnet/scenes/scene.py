@@ -26,6 +26,10 @@ EXACT_CHECK_NODES = 10_000
 5 ms a node on one CPU core: 4 s at 32 x 32, 48 s at 96 x 96); larger ones are held to the bound."""
 
 
+IMPLICIT_STEPS_PER_SECOND = 150.0
+"""The implicit integrator's default steps per simulated second (dt = "auto")."""
+
+
 @dataclass
 class Scene:
     """A checked scene: the parsed tables, ready to :meth:`build`. Use :func:`load_scene`."""
@@ -173,8 +177,9 @@ class Scene:
         return out
 
     def build(self, device=None):
-        """(model, solver, sim): the :class:`~warpnet.Model`, its :class:`~warpnet.SemiImplicitSolver` with the
-        colliders, self-contact and wind of the scene, and a :class:`~warpnet.Simulator` of one frame per step."""
+        """(model, solver, sim): the :class:`~warpnet.Model`, its solver (:class:`~warpnet.SemiImplicitSolver`, or
+        :class:`~warpnet.integrators.ImplicitSolver` for ``[integrator] kind = "implicit"``) with the colliders,
+        self-contact and wind of the scene, and a :class:`~warpnet.Simulator` of one frame per step."""
         from ..core.sim import Simulator
         from ..core.solver import SemiImplicitSolver
 
@@ -191,7 +196,8 @@ class Scene:
             drivers=[follow] if follow else [],
         )
         self.last_build = dict(cloth=cloth)
-        dt, substeps = self._time_step(model)
+        it = self.integrator
+        dt, substeps = self._implicit_time_step() if it["kind"] == "implicit" else self._time_step(model)
         force_terms, post_step = [], []
         if self.wind is not None:
             from ..cloth.wind import Gust, WindDrag
@@ -241,9 +247,31 @@ class Scene:
                     kw["path"] = tuple(paths[p["type"]](**p["params"]) for p in spec["path"])
                 shapes.append(kinds[spec["type"]](friction=spec["friction"], **kw))
             post_step.append(Colliders(model, shapes, self.collision["thickness"], passes=self.collision["passes"]))
-        solver = SemiImplicitSolver(model, force_terms=force_terms, post_step=post_step)
+        if it["kind"] == "implicit":
+            from ..integrators import ImplicitSolver
+
+            opts = {k: it[k] for k in ("newton_iterations", "tol", "maxiter")}
+            solver = ImplicitSolver(model, force_terms=force_terms, post_step=post_step, **opts)
+        else:
+            solver = SemiImplicitSolver(model, force_terms=force_terms, post_step=post_step)
         sim = Simulator(model, dt=dt, substeps=substeps, solver=solver)
         return model, solver, sim
+
+    def _implicit_time_step(self) -> tuple[float, int]:
+        """(dt, substeps) of the implicit integrator: dt = "auto" takes the fewest substeps with dt <= 1/150 s
+        (docs/integrators.md: one Newton step per substep is stable on the drape there); no stability limit."""
+        frame_dt = 1.0 / self.run["fps"]
+        it = self.integrator
+        if it["dt"] == "auto":
+            substeps = max(1, math.ceil(frame_dt * IMPLICIT_STEPS_PER_SECOND - 1e-9))
+        elif it["substeps"] is not None:
+            substeps = it["substeps"]
+        else:
+            try:
+                substeps = substeps_per_frame(frame_dt, it["dt"], f"{self.source}: [integrator].dt")
+            except ValueError as exc:
+                raise SceneError(str(exc)) from None
+        return frame_dt / substeps, substeps
 
     def _time_step(self, model) -> tuple[float, int]:
         """(dt, substeps) with dt substeps = 1/fps, checked against the explicit stability limit."""
