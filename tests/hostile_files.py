@@ -208,14 +208,12 @@ add(
     "second run into a locked folder",
     _concurrent,
     Err((RuntimeError,), r"is in use by another warpnet run \(pid"),
-    slow=True,
 )
 add(
     G,
     "stale temporaries of a dead run",
     _stale,
     Ok(lambda r: not r[0] and r[1] and len(r[2]) == 1 and "removed 1 temporary" in r[3] and "another running" in r[3]),
-    slow=True,
 )
 add(
     G,

@@ -89,6 +89,7 @@ def test_cloth_on_sphere_box_and_ground_never_penetrates(device):
     assert x[:, 2].min() < 0.05 and x[:, 2].max() > 0.2  # it did fall and drape over the shapes
 
 
+@pytest.mark.slow
 def test_moving_shapes_substep_level(device):
     # An oscillating sphere and a capsule rising through the falling cloth: checked after every substep.
     h = 0.008

@@ -27,6 +27,7 @@ def test_two_mass_spring_frequency(device):
     assert 2 * np.pi / period == pytest.approx(omega, rel=5e-3)
 
 
+@pytest.mark.slow
 def test_free_network_energy_is_conserved(device):
     rng = np.random.default_rng(11)
     x, e = ref.random_network(rng, n=10, extra_edges=8)
@@ -43,6 +44,7 @@ def test_free_network_energy_is_conserved(device):
 
 
 @pytest.mark.parametrize("segments,correction,tol", [(20, True, 0.005), (80, False, 0.02)])
+@pytest.mark.slow
 def test_chain_cantilever_static_tip_load(segments, correction, tol):
     length, EA, EI, rhoA, P = 1.0, 1e3, 1.0, 1.0, 1e-3
     beam = chain_beam(segments, length=length, EA=EA, EI=EI, rhoA=rhoA, clamp_correction=correction)
@@ -59,6 +61,7 @@ def test_chain_cantilever_static_tip_load(segments, correction, tol):
     assert -tip == pytest.approx(P * length**3 / (3 * EI), rel=tol)
 
 
+@pytest.mark.slow
 def test_tension_and_moment_do_not_drift():
     # 10^6 substeps of a vibrating, prestressed triangle with a bent elbow: T - K (l - l0) and M + J (theta - theta0)
     # must equal their initial offsets to round-off
@@ -199,7 +202,7 @@ def test_accumulate_option_is_checked():
         warpnet.SemiImplicitSolver(model, accumulate="atomic")
 
 
-@pytest.mark.parametrize("policy", ["straight", "all"])
+@pytest.mark.parametrize("policy", [pytest.param("straight", marks=pytest.mark.slow), "all"])
 def test_fused_force_pass_matches_the_split_kernels(device, policy):
     # The default force pass (edges paired with elbows, one launch) against one launch per term: the same forces,
     # T and M (from the geometry and from the state), and the same trajectory, on a prestressed random network

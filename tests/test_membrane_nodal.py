@@ -118,6 +118,7 @@ def _inplane_modes(x0, tri, law, smoothing, count=10):
     return lam[3 : 3 + count]
 
 
+@pytest.mark.slow
 def test_smoothing_removes_the_locking_of_meshes_across_the_yarns():
     """The drape's membrane on a free 0.2 m square of 11 nodes per side: the lowest ten in-plane modes of a grid, an
     irregular mesh and a lattice turned by 30 degrees spread by more than 2 times per triangle (locking) and by

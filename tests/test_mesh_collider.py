@@ -25,6 +25,7 @@ def _run(net, material, term_of, seconds: float, *, gravity=(0.0, 0.0, -9.81), d
     return sim, term
 
 
+@pytest.mark.slow
 def test_mesh_sphere_matches_the_analytic_sphere():
     """A 64 x 64 cloth (0.4 m, heavy and soft so that the test stays short) dropped 2 cm onto a ball of radius
     0.3 m: after 1 s on a 96 x 48 UV sphere (its facets lie at most r (1 - cos(pi/96)) = 0.16 mm inside the

@@ -56,6 +56,7 @@ def _run(model, solver, steps, t_end, v0=None, frames=30):
 
 
 @pytest.mark.parametrize("order", [1, 4])
+@pytest.mark.slow
 def test_order_of_convergence_is_one(order):
     # D(y) = tau f(y) + O(tau^2) (docs/integrators.md): used in any Runge-Kutta scheme the method is first order.
     model, v0 = _small_network("cpu")
@@ -72,6 +73,7 @@ def test_order_of_convergence_is_one(order):
     assert rates == pytest.approx([1.0, 1.0], abs=0.15), (errors, rates)
 
 
+@pytest.mark.slow
 def test_rk4_and_symplectic_euler_converge_to_the_same_driven_motion():
     # a chain with elbows driven by the spin-up profile (drivers applied at each stage's time): RK4 at 2.5x and
     # 0.625x a symplectic-Euler step against symplectic Euler at a quarter of its step

@@ -56,6 +56,7 @@ def test_builtin_scene_builds_at_full_resolution(name):
 
 
 @needs_usd
+@pytest.mark.slow
 def test_drape_tiny_run_falls_freely_and_writes_usd(tmp_path):
     from warpnet.io.usd import read_points
 
@@ -72,6 +73,7 @@ def test_drape_tiny_run_falls_freely_and_writes_usd(tmp_path):
     np.testing.assert_allclose(pts[0], sc.cloth().positions, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_drape_cloth_comes_to_rest_on_the_sphere():
     sc = load_scene("drape", {**SMALL, "self_contact.enabled": False})
     model, solver, sim = sc.build("cpu")
@@ -206,6 +208,7 @@ def test_unstable_time_step_is_refused_at_build():
         sc.build("cpu")
 
 
+@pytest.mark.slow
 def test_time_step_between_the_bound_and_the_exact_limit_is_accepted():
     """A 12 x 12 hanging cloth: the bound asks for 35 substeps per frame, the exact limit (1.30 x the bound) for
     27; 30 runs at dt below the exact limit and is accepted, 26 is refused with the exact count."""

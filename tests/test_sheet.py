@@ -183,6 +183,7 @@ def test_cantilever_strip_matches_plate_theory_on_any_mesh(kind, angle):
     assert w == pytest.approx(0.2 * ref.G * 0.2**4 / (8 * D_SMALL), rel=0.05)
 
 
+@pytest.mark.slow
 def test_large_deflection_matches_the_elastica():
     alpha = 3.2
     reach, drop = ref.elastica_tip(alpha)
@@ -305,6 +306,7 @@ def test_stability_bound_covers_the_sheet_terms():
     assert warpnet.critical_time_step(model) < warpnet.critical_time_step(stiff)
 
 
+@pytest.mark.slow
 def test_exact_limit_sparse_equals_dense_on_an_irregular_sheet():
     """The sheet's exact limit by Lanczos on the sparse stiffness equals the dense eigenvalue (float64), and lies
     above the Gershgorin bound, on an irregular mesh with the default (node-smoothed) membrane and the plate."""

@@ -23,7 +23,9 @@ def test_box_beam_counts():
     assert net.edge_stiffness.max() == pytest.approx(2.33e7, rel=0.01)
 
 
-@pytest.mark.parametrize("net", [chain_beam(20), box_beam(18)], ids=["chain", "box"])
+@pytest.mark.parametrize(
+    "net", [chain_beam(20), pytest.param(box_beam(18), marks=pytest.mark.slow)], ids=["chain", "box"]
+)
 def test_calibration_reaches_static_targets(net):
     cal = calibrate_beam(net, **TARGET)
     after = measure(cal.network)  # measured again, independently of the calibration's own bookkeeping
@@ -45,7 +47,7 @@ def test_chain_calibration_is_identity_for_exact_law():
     assert cal.elbow_factor == pytest.approx(1.0, rel=1e-3)
 
 
-@pytest.mark.parametrize("network,column", [("box", 1), ("chain", 2)])
+@pytest.mark.parametrize("network,column", [pytest.param("box", 1, marks=pytest.mark.slow), ("chain", 2)])
 def test_short_spin_up_matches_stored_long_run(network, column):
     stored = np.loadtxt("tests/data/spinup_first_second.csv", delimiter=",", comments="#")
     r = run_spin_up(network, duration=1.0, out_dir=None)
@@ -59,6 +61,7 @@ def test_reference_curve_shape():
     assert y.min() == pytest.approx(-0.5738, abs=5e-4)  # the float64 Euler-Bernoulli solution of benchmarks/
 
 
+@pytest.mark.slow
 def test_cli_end_to_end(tmp_path, capsys):
     args = [
         "run",

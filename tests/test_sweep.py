@@ -70,6 +70,7 @@ def _summary(out):
     return rows, json.loads((out / "summary.json").read_text())
 
 
+@pytest.mark.slow
 def test_sweep_on_local_ray_reports_a_failure_and_reruns_only_it(local_ray, tmp_path):
     seen = []
     r = run_sweep(
@@ -115,6 +116,7 @@ def test_sweep_on_local_ray_reports_a_failure_and_reruns_only_it(local_ray, tmp_
     assert (tmp_path / ok.name / "result.json").stat().st_mtime_ns == before
 
 
+@pytest.mark.slow
 def test_sweep_process_pool_default(tmp_path, capsys):
     # no address: a local process pool, no Ray
     sets = [*TINY, "dt=2e-4"]

@@ -342,6 +342,7 @@ def test_bad_input(tmp_path):
     assert read_points(tmp_path / "b.usda").shape == (1, n, 3)
 
 
+@pytest.mark.slow
 def test_pxr_is_imported_lazily():
     code = "import sys, warpnet.io.usd; assert 'pxr' not in sys.modules, 'pxr imported eagerly'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
