@@ -29,7 +29,7 @@ RCOND = 1e-10
 COND_MAX = 1e4
 """Largest estimated condition number (trace of the scaled Gram matrix times the trace of its inverse) of a fit
 solved by its normal equations; above it, by SVD."""
-CHUNK = 1 << 15
+CHUNK = 1 << 13
 """Edges or triangles handled at once."""
 
 # the monomials c u^p v^q of the quadratic fit, in order 1, u, v, u^2/2, u v, v^2/2 (the slope dw/dnu is the v one)
@@ -98,18 +98,13 @@ def plate_operator(positions, triangles, directions, fixed=None):
     area = 0.5 * area2
     # the triangles of widened edges apart, so that the others' arrays keep the 1-ring width
     wide = singular[inv].any(axis=1)
-    parts = []
-    for group, width in ((np.flatnonzero(~wide), narrow), (np.flatnonzero(wide), sten.shape[1])):
-        stencils = (edges, sten[:, :width], alpha[:, :width], t, nu, ell)
-        for s in range(0, len(group), CHUNK):
-            c = group[s : s + CHUNK]
-            row, node, cf = _triangle_stencils(x, tri[c], (nhat[c], e1[c], e2[c], area[c]), inv[c], stencils, n)
-            parts.append((c[row], node, cf))
-    urow = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
-    order = np.argsort(urow, kind="stable")  # by triangle, each one's nodes in order
-    urow = urow[order]
-    unode = np.concatenate([p[1] for p in parts])[order] if parts else np.zeros(0, np.int64)
-    coef = np.concatenate([p[2] for p in parts])[order] if parts else np.zeros((0, 3))
+    stencils = ((edges, sten[:, :narrow], alpha[:, :narrow], t, nu, ell), (edges, sten, alpha, t, nu, ell))
+    frames = (nhat, e1, e2, area)
+    parts = [(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))]
+    parts += [
+        _assemble(x, tri, frames, inv, np.arange(s, min(s + CHUNK, f)), wide, stencils, n) for s in range(0, f, CHUNK)
+    ]
+    urow, unode, coef = (np.concatenate([p[k] for p in parts]) for k in range(3))
     has_free = np.bincount(urow, weights=(~fixed[unode]).astype(np.float64), minlength=f) > 0
     kept = np.flatnonzero(has_free)
     sel = has_free[urow]
@@ -126,6 +121,21 @@ def _scatter_rows(idx: np.ndarray, val: np.ndarray, size: int) -> np.ndarray:
     return np.stack([np.bincount(idx, weights=val[:, j], minlength=size) for j in range(val.shape[1])], axis=1)
 
 
+def _assemble(x, tri, frames, inv, c, wide, stencils, n):
+    """(row, node, coef) of the triangles ``c`` (rows global, sorted by row then node; :func:`_triangle_stencils`):
+    those with a ``wide`` (widened) edge over ``stencils[1]``, the others over the narrower ``stencils[0]``."""
+    out = []
+    for sel, sts in ((~wide[c], stencils[0]), (wide[c], stencils[1])):
+        if sel.any():
+            cc = c[sel]
+            row, node, coef = _triangle_stencils(x, tri[cc], tuple(a[cc] for a in frames), inv[cc], sts, n)
+            out.append((cc[row], node, coef))
+    if len(out) == 1:
+        return out[0]
+    order = np.argsort(np.concatenate([o[0] for o in out]), kind="stable")  # by triangle, its nodes in order
+    return tuple(np.concatenate([o[k] for o in out])[order] for k in range(3))
+
+
 def _triangle_stencils(x, tri, frames, inv, stencils, n):
     """(row, node, coef) of the stencils of the triangles ``tri`` (rows local, sorted by row then node): the
     divergence theorem S_T = (1/A_T) sum_i l_i sym(g_i (x) o_i), g_i the gradient of edge i of T,
@@ -134,8 +144,8 @@ def _triangle_stencils(x, tri, frames, inv, stencils, n):
     stencil nodes, alpha, t, nu, l) of all edges."""
     nhat, e1, e2, area = frames
     edges, sten, alpha, t, nu, ell = stencils
-    m = len(tri)
-    nodes, vals = [], []
+    m, k = len(tri), sten.shape[1]
+    nodes, scale, parts = [], [], []  # per slot: its stencil then its two ends; their factors; the parts they scale
     for i in range(3):
         p, q = tri[:, (i + 1) % 3], tri[:, (i + 2) % 3]
         li = np.linalg.norm(x[q] - x[p], axis=1)
@@ -144,26 +154,26 @@ def _triangle_stencils(x, tri, frames, inv, stencils, n):
         o1, o2 = np.einsum("ij,ij->i", o, e1), np.einsum("ij,ij->i", o, e2)
         e = inv[:, i]
         w = li / area
-        beta = _sym(nu[e], e1, e2, o1, o2, w)  # per unit alpha_k: the stencil's slope part along nu
-        gamma = _sym(t[e] / ell[e, None], e1, e2, o1, o2, w)  # the tangential part (w_b - w_a)/l t, per unit w_b
+        parts += [_sym(nu[e], e1, e2, o1, o2, w), _sym(t[e] / ell[e, None], e1, e2, o1, o2, w)]  # along nu, t/l
         nodes += [sten[e], edges[e]]
-        vals += [alpha[e][:, :, None] * beta[:, None, :], np.stack([-gamma, gamma], axis=1)]
-    nodes = np.concatenate(nodes, axis=1)  # (m, 3 (K + 2)): per slot its stencil, then its two ends
-    vals = np.concatenate(vals, axis=1)
-    nodes = np.where(nodes >= 0, nodes, n)  # padding sorts last
-    order = np.argsort(nodes, axis=1, kind="stable")  # stable: each node's terms summed in slot order
-    nodes = np.take_along_axis(nodes, order, axis=1)
-    vals = np.take_along_axis(vals, order[:, :, None], axis=1)
-    first = np.ones(nodes.shape, dtype=bool)
-    first[:, 1:] = nodes[:, 1:] != nodes[:, :-1]
-    live = (nodes < n).reshape(-1)
-    first = first.reshape(-1)[live]
-    row = np.repeat(np.arange(m), nodes.shape[1])[live][first]
-    node = nodes.reshape(-1)[live][first]
-    if not len(node):
-        return row, node, np.zeros((0, 3))
-    coef = np.add.reduceat(vals.reshape(-1, 3)[live], np.flatnonzero(first), axis=0)
-    return row, node, coef
+        scale += [alpha[e], np.broadcast_to([-1.0, 1.0], (m, 2))]  # alpha_k; w_b - w_a
+    width = 3 * (k + 2)
+    part = np.concatenate([np.r_[np.full(k, 2 * i), 2 * i + 1, 2 * i + 1] for i in range(3)])  # of each column
+    # each row's entries by node, ties in column order (padding, node n, last): a node's terms summed in slot order
+    nodes = np.concatenate(nodes, axis=1)
+    key = np.where(nodes >= 0, nodes, n) * width + np.arange(width)
+    key.sort(axis=1)
+    col, node = key % width, key // width
+    first = np.ones(node.shape, dtype=bool)
+    first[:, 1:] = node[:, 1:] != node[:, :-1]
+    base = np.arange(m)[:, None]
+    factor = np.concatenate(scale, axis=1).reshape(-1)[(base * width + col).reshape(-1)]
+    vec = np.stack(parts, axis=1).reshape(-1, 3)[(base * 6 + part[col]).reshape(-1)]
+    group = np.cumsum(first.reshape(-1)) - 1
+    coef = np.stack([np.bincount(group, weights=factor * vec[:, c]) for c in range(3)], axis=1)
+    node = node[first]
+    live = node < n
+    return np.broadcast_to(base, first.shape)[first][live], node[live], coef[live]
 
 
 def _sym(g, e1, e2, o1, o2, w):
