@@ -251,8 +251,12 @@ class Membrane(SheetTerm):
         c[:, :3] *= 1.0 - self.smoothing
         cm = np.zeros((self.count, 3, 3))
         cm[:, 0, 0], cm[:, 0, 1], cm[:, 1, 0], cm[:, 1, 1], cm[:, 2, 2] = c[:, 0], c[:, 1], c[:, 1], c[:, 2], c[:, 3]
-        k = self.area[:, None, None] * np.matmul(b.transpose(0, 2, 1), np.matmul(cm, b))  # A B^T C B
-        r = np.abs(k).sum(axis=2).reshape(-1, 3)  # (3 f, 3): the rows of every corner's node
+        r = np.empty((self.count, 9))
+        for s in range(0, self.count, 8192):  # A B^T C B in chunks that stay in cache
+            bs = b[s : s + 8192]
+            k = self.area[s : s + 8192, None, None] * np.matmul(bs.transpose(0, 2, 1), np.matmul(cm[s : s + 8192], bs))
+            r[s : s + 8192] = np.abs(k).sum(axis=2)
+        r = r.reshape(-1, 3)  # (3 f, 3): the rows of every corner's node
         node = self.triangles.reshape(-1)
         rows = np.stack([np.bincount(node, weights=r[:, j], minlength=len(x)) for j in range(3)], axis=1)
         if self.nodes is not None:

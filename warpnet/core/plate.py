@@ -212,9 +212,9 @@ class PlateBending(SheetTerm):
         nhat = np.abs(nn / np.linalg.norm(nn, axis=1, keepdims=True))
         rows = np.zeros((n, 3))
         length = np.diff(self.stencil_start)
-        for size in np.unique(length):  # the triangles of one stencil size at once, in chunks (minutes at 1024^2)
+        for size in np.unique(length):  # the triangles of one stencil size at once, in chunks that stay in cache
             of_size = np.flatnonzero(length == size)
-            for chunk in np.array_split(of_size, max(1, len(of_size) * size * size // 4_000_000)):
+            for chunk in np.array_split(of_size, max(1, len(of_size) * size * size // 1_000_000)):
                 k_idx = self.stencil_start[chunk][:, None] + np.arange(size)[None, :]
                 c = self.stencil_coef[k_idx]  # (t, L, 3)
                 rc = voigt_np(self.voigt[chunk], c.transpose(1, 0, 2)).transpose(1, 0, 2)
