@@ -2,19 +2,17 @@
 
 On the CPU every comparison is bit for bit: Warp runs a kernel's threads in order on one thread, so each world's
 forces are added in the same order as in its own run. On CUDA the atomic adds land in any order (in a single run
-too), so there the worlds are compared to float32 round-off: TOL_CUDA on the positions after the run.
+too), so there the worlds are compared to float32 round-off: CUDA_WORLDS on the positions after the run.
 """
 
 import numpy as np
 import pytest
 import warp as wp
+from tolerances import CUDA_WORLDS
 
 from warpnet import ClothMaterial, Model, RigidRotation, Simulator, SpinUp, chain_beam, cloth_grid
 from warpnet.core.batched import batch, replicate
 from warpnet.core.constraints import ConstantRate
-
-TOL_CUDA = 1e-5
-"""[m]: float32 round-off of ~100 substeps of forces summed in another order, on networks of size ~1 m."""
 
 CLOTH = ClothMaterial(0.2, 200.0, 1e-4, bending="all")
 FIELDS = ("positions", "velocities", "tensions", "moments", "time")
@@ -40,7 +38,7 @@ def _assert_same(b, batched, singles, device):
             if wp.get_device(device).is_cpu:
                 assert np.array_equal(got[w], want), f"world {w}: {name} differs from its own run"
             elif name == "positions":
-                np.testing.assert_allclose(got[w], want, atol=TOL_CUDA, err_msg=f"world {w}: {name}")
+                np.testing.assert_allclose(got[w], want, atol=CUDA_WORLDS, err_msg=f"world {w}: {name}")
 
 
 def test_batch_of_different_networks_equals_separate_runs(device):

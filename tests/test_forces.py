@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 import reference as ref
+from tolerances import KERNEL_VS_REFERENCE
 
 import warpnet
-
-RTOL = 1e-4  # float32 kernels against the float64 reference
 
 
 def _case(seed: int, planar: bool, device, elbows="all"):
@@ -31,7 +30,7 @@ def test_forces_match_reference(seed, planar, device):
     state = model.state(tensions=t, moments=m)
     got = warpnet.eval_forces(model, state)
     want = ref.rhs_eq43(net, x, t, m)
-    assert _rel(got, want) <= RTOL
+    assert _rel(got, want) <= KERNEL_VS_REFERENCE
 
 
 @pytest.mark.parametrize("seed", [3, 4])
@@ -66,7 +65,7 @@ def test_forces_are_minus_energy_gradient(device):
     m = -j * (ref.angles(net, x1) - th0)
     assert _rel(ref.rhs_scatter(net, x1, t, m), -grad) <= 1e-6
     got = warpnet.eval_forces(model, model.state(positions=x1), from_geometry=True)
-    assert _rel(got, -grad) <= RTOL
+    assert _rel(got, -grad) <= KERNEL_VS_REFERENCE
 
 
 def test_rates_are_time_derivatives(device):
@@ -89,7 +88,7 @@ def test_rates_are_time_derivatives(device):
     dt_ref, dm_ref = ref.rates(net, pos(t0), v, k, j)
     assert _rel(dt_ref, dt_fd) <= 1e-6 and _rel(dm_ref, dm_fd) <= 1e-6
     dt_w, dm_w = warpnet.eval_rates(model, model.state(positions=pos(t0), velocities=v))
-    assert _rel(dt_w, dt_ref) <= RTOL and _rel(dm_w, dm_ref) <= RTOL
+    assert _rel(dt_w, dt_ref) <= KERNEL_VS_REFERENCE and _rel(dm_w, dm_ref) <= KERNEL_VS_REFERENCE
 
 
 def test_internal_forces_balance(device):
@@ -154,7 +153,7 @@ def test_both_elbow_kernels_match_reference(cache, device):
         )
         # from_geometry: T, M come from the exact laws with the state's offsets; compare with what was written
         want = ref.rhs_eq43(net, xs, state.tensions.numpy(), state.moments.numpy())
-        assert _rel(forces.numpy(), want) <= RTOL
+        assert _rel(forces.numpy(), want) <= KERNEL_VS_REFERENCE
 
 
 def test_bend_angle_matches_atan2():

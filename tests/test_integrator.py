@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import reference as ref
 import warp as wp
+from tolerances import TWO_PATHS
 
 import warpnet
 from warpnet.beams import chain_beam
@@ -255,8 +256,8 @@ def test_fused_force_pass_matches_the_split_kernels(device, policy):
             out.append((f.numpy(), state.tensions.numpy(), state.moments.numpy()))
         (fa, ta, ma), (fb, tb, mb) = out
         assert np.abs(fa - fb).max() <= 1e-5 * np.abs(fb).max()
-        np.testing.assert_allclose(ta, tb, rtol=0, atol=1e-6 * np.abs(tb).max())
-        np.testing.assert_allclose(ma, mb, rtol=0, atol=1e-6 * np.abs(mb).max())
+        np.testing.assert_allclose(ta, tb, rtol=0, atol=TWO_PATHS * np.abs(tb).max())
+        np.testing.assert_allclose(ma, mb, rtol=0, atol=TWO_PATHS * np.abs(mb).max())
     refill = warpnet.SemiImplicitSolver(model, fuse=True)
     refill._reset_forces = True  # the integrator refills F^e instead of a memset (the CUDA default)
     fused._reset_forces = False

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import sheet_reference as ref
 import warp as wp
+from tolerances import FD_ABS, FD_REL, SHEET_VS_LAW
 
 import warpnet
 from warpnet.core.equilibrium import residual_forces
 from warpnet.core.membrane_nodal import auto_blend
 from warpnet.scenes import SceneError
 
-TOL_KERNEL = 2e-4  # float32 kernels vs the float64 law, relative to the largest force
 LAW = (1e3, 200.0, 600.0, 150.0)  # (C11, C12, C22, G) [N/m]
 DRAPE = (2000.0, 0.0, 2000.0, 20.0)  # the drape scene's membrane: shear 100 times softer than the yarns
 
@@ -55,7 +55,7 @@ def test_forces_are_the_negative_energy_gradient(smoothing):
             xp[k, c] += h
             xm[k, c] -= h
             g = (term.energy_np(xp) - term.energy_np(xm)) / (2 * h)
-            assert f[k, c] == pytest.approx(-g, rel=1e-5, abs=1e-6 * np.abs(f).max())
+            assert f[k, c] == pytest.approx(-g, rel=FD_REL, abs=FD_ABS * np.abs(f).max())
 
 
 @pytest.mark.parametrize("smoothing", [1.0, "auto"])
@@ -71,10 +71,10 @@ def test_kernels_match_the_float64_law(device, smoothing):
     fk2 = warpnet.eval_forces(model, state, from_geometry=True)  # the node sums are zeroed between evaluations
     xs = state.positions.numpy().astype(np.float64)  # the float32 positions the kernel saw
     fn = residual_forces(model, xs)
-    assert np.abs(fk - fn).max() < TOL_KERNEL * np.abs(fn).max()
+    assert np.abs(fk - fn).max() < SHEET_VS_LAW * np.abs(fn).max()
     np.testing.assert_array_equal(fk, fk2)
     got, want = state.terms["membrane"].numpy(), term.state_np(xs)
-    assert np.abs(got - want).max() < TOL_KERNEL * np.abs(want).max()
+    assert np.abs(got - want).max() < SHEET_VS_LAW * np.abs(want).max()
 
 
 def test_patch_test_uniform_strain_is_exact():

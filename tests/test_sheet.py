@@ -7,12 +7,11 @@ import numpy as np
 import pytest
 import sheet_reference as ref
 import warp as wp
+from tolerances import FD_ABS, FD_REL, SHEET_VS_LAW
 
 import warpnet
 from warpnet.core.equilibrium import StaticSolveError, residual_forces
 from warpnet.core.plate import plate_operator
-
-TOL_KERNEL = 2e-4  # float32 kernels vs the float64 law, relative to the largest force
 
 
 def _irregular(h=0.02, length=0.1, width=0.06, seed=1):
@@ -45,7 +44,7 @@ def test_forces_are_the_negative_energy_gradient(bending):
     for term in terms:
         f = term.forces_np(x)
         np.testing.assert_allclose(
-            f[nodes], -_fd_gradient(term.energy_np, x, nodes), rtol=1e-5, atol=1e-6 * np.abs(f).max()
+            f[nodes], -_fd_gradient(term.energy_np, x, nodes), rtol=FD_REL, atol=FD_ABS * np.abs(f).max()
         )
 
 
@@ -70,11 +69,11 @@ def test_kernels_match_the_float64_law(device):
     fk = warpnet.eval_forces(model, state, from_geometry=True)
     xs = state.positions.numpy().astype(np.float64)  # the float32 positions the kernel saw
     fn = residual_forces(model, xs)
-    assert np.abs(fk - fn).max() < TOL_KERNEL * np.abs(fn).max()
+    assert np.abs(fk - fn).max() < SHEET_VS_LAW * np.abs(fn).max()
     for term in model.terms:
         got, want = state.terms[term.name].numpy(), term.state_np(xs)
         assert np.isfinite(got).all()
-        assert np.abs(got - want).max() < TOL_KERNEL * np.abs(want).max()
+        assert np.abs(got - want).max() < SHEET_VS_LAW * np.abs(want).max()
 
 
 def test_curvature_is_exact_for_quadratic_surfaces_on_an_irregular_mesh():

@@ -5,6 +5,7 @@ gather on the same cloth."""
 import numpy as np
 import pytest
 import warp as wp
+from tolerances import TWO_PATHS
 
 import warpnet
 from warpnet.scenes import builtin_scene
@@ -41,7 +42,7 @@ def test_left_out_edge_pass_matches_the_edge_kernel(device, damped):
     assert scale > 1e-3
     np.testing.assert_allclose(fa, fb, rtol=0, atol=2e-6 * scale)
     for name in ("membrane", "plate"):
-        np.testing.assert_allclose(ta[name], tb[name], rtol=0, atol=1e-6 * np.abs(tb[name]).max())
+        np.testing.assert_allclose(ta[name], tb[name], rtol=0, atol=TWO_PATHS * np.abs(tb[name]).max())
     assert not np.any(state.tensions.numpy())
 
 
