@@ -221,3 +221,43 @@ add(
     Cli(r"spin-up-beam.csv exists: pass overwrite=True"),
 )
 add(G, "--debug re-raises", _cli_debug, Ok(lambda m: m is not None and "no such built-in scene" in m))
+
+# -- sweeps -------------------------------------------------------------------------------------------------------
+G = "sweeps"
+
+
+def _sweep(tmp, scene, *sets):
+    from warpnet.sweep import run_sweep
+
+    return run_sweep(scene, list(sets), tmp / "s", progress=False, workers=1)
+
+
+SPIN = ("network=chain", "duration=0.1", "usd=false", "plot=false")
+for name, scene, sets, pat in [
+    ("--set segments=abc", "spin-up-beam", ("segments=8,abc",), r"variant 0001_segments=abc_.*: segments = 'abc'"),
+    ("--set dt=-1", "spin-up-beam", ("dt=1e-4,-1",), r"sweep variant 0001_dt=-1_.*: dt = -1: must be finite and > 0"),
+    ("--set usd=maybe", "spin-up-beam", ("usd=maybe",), r"usd = 'maybe': expected true or false"),
+    ("--set network=tube", "spin-up-beam", ("network=tube",), r"network = 'tube': expected 'box' or 'chain'"),
+    ("--set duration=0", "spin-up-beam", ("duration=0",), r"duration = 0: must be finite and > 0"),
+    (
+        "--set colliders.x.radius=1",
+        "drape",
+        ("colliders.x.radius=1",),
+        r"override colliders.x.radius = 1: 'x' is not an index of colliders",
+    ),
+    (
+        "--set colliders.9.radius=1",
+        "drape",
+        ("colliders.9.radius=1",),
+        r"override colliders.9.radius = 1: '9' is not an index of colliders \(a list of \d\)",
+    ),
+    (
+        "--set material.areal_density.x=1",
+        "drape",
+        ("material.areal_density.x=1",),
+        r"override material.areal_density.x = 1: material.areal_density = 0.\d+ is not a table",
+    ),
+]:
+    given = {x.split("=")[0] for x in sets}
+    sets = (*sets, *(x for x in SPIN if x.split("=")[0] not in given)) if scene == "spin-up-beam" else sets
+    add(G, name, lambda tmp, scene=scene, sets=sets: _sweep(tmp, scene, *sets), Err((V,), pat))

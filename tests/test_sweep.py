@@ -135,3 +135,88 @@ def test_sweep_process_pool_default(tmp_path, capsys):
     assert {p.name for p in tmp_path.iterdir() if p.is_dir()} == {rows[0]["variant"], rows[1]["variant"]}
     assert main(argv[:2] + ["--set", "segmentz=1", "--out", str(tmp_path)]) == 2  # checked before any runs
     assert "unknown key 'segmentz'" in capsys.readouterr().err
+
+
+def test_resume_trusts_only_sealed_results_of_the_same_scene(tmp_path):
+    sets = [*TINY, "dt=1e-4,2e-4"]
+    first = run_sweep("spin-up-beam", sets, tmp_path, workers=1, progress=False)
+    assert first.counts() == {"ok": 2}
+    a, b = (tmp_path / v.name / "result.json" for v in first.variants)
+    a.write_text(a.read_text()[:40])  # truncated
+    rec = json.loads(b.read_text())
+    rec["figures"]["y_min"] = 0.0  # edited by hand: its digest no longer matches
+    b.write_text(json.dumps(rec))
+    (tmp_path / "9999_stray").mkdir()
+    (tmp_path / "9999_stray" / "result.json").write_text('{"params": 5}')  # another format, of no variant
+    with pytest.warns(UserWarning) as caught:
+        again = run_sweep("spin-up-beam", sets, tmp_path, workers=1, progress=False)
+    said = " | ".join(str(w.message) for w in caught)
+    assert f"{a}: not trusted (not JSON" in said and f"{b}: not trusted (its sha256 does not match" in said
+    assert "9999_stray/result.json: not trusted (schema None" in said and "ignored" in said
+    assert again.counts() == {"ok": 2}  # both ran again, in their own folders
+    assert [v.name for v in again.variants] == [v.name for v in first.variants]
+    assert again.variants[1].figures["y_min"] == pytest.approx(first.variants[1].figures["y_min"], rel=1e-9)
+    with pytest.warns(UserWarning, match="9999_stray"):  # still not trusted, still not removed
+        assert run_sweep("spin-up-beam", sets, tmp_path, workers=1, progress=False).counts() == {"skipped": 2}
+
+
+def test_result_files_name_what_is_wrong_with_them(tmp_path):
+    from warpnet.sweep_summary import read_result, seal
+
+    good = dict(scene_sha256="ab", params={"dt": 1e-4}, status="ok", figures={"y": 1.0}, error=None, wall_s=0.5)
+    path = tmp_path / "result.json"
+    path.write_text(seal(good))
+    rec, why = read_result(path, "ab")
+    assert why is None and rec["params"] == {"dt": 1e-4} and rec["figures"] == {"y": 1.0}
+    assert read_result(path, "cd") == (None, "made from another scene file (or the scene file changed since)")
+    for field, value, said in [
+        ("status", "done", "status = 'done': not 'ok' or 'failed'"),
+        ("figures", [1], "figures = [1]: not a dict"),
+        ("wall_s", -1.0, "wall_s = -1.0: not a time"),
+        ("params", None, "params = None: not a dict"),
+    ]:
+        path.write_text(seal({**good, field: value}))
+        assert read_result(path, "ab") == (None, said)
+
+
+def test_pool_workers_end_with_a_killed_sweep(tmp_path):
+    """kill -9 of a sweep: its pool worker ends within a second or two, cleanly (its variant folder unlocked, no
+    temporaries), so that a rerun can take the folder at once."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from warpnet.io.files import LOCK_NAME, OutputFolder
+
+    code = (
+        "import sys\nfrom warpnet.sweep import run_sweep\nif __name__ == '__main__':\n"
+        "    run_sweep('spin-up-beam', ['network=chain', 'constants=printed', 'segments=4', 'duration=200',"
+        " 'usd=false', 'plot=true', 'dt=1e-4'], sys.argv[1], workers=1, progress=False)\n"
+    )
+    script = tmp_path / "sweep.py"
+    script.write_text(code)
+    out = tmp_path / "out"
+    sweep = subprocess.Popen([sys.executable, str(script), str(out)])
+    try:
+        t0, lock = time.perf_counter(), None
+        while time.perf_counter() - t0 < 60 and lock is None:
+            lock = next(iter(out.glob(f"*/{LOCK_NAME}")), None) if out.is_dir() else None
+            time.sleep(0.05)
+        assert lock is not None, "the worker never took its variant folder"
+        time.sleep(0.5)
+        worker = int(lock.read_text())
+        sweep.send_signal(signal.SIGKILL)
+        sweep.wait()
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < 10 and lock.exists():
+            time.sleep(0.05)
+        gone = time.perf_counter() - t0
+    finally:
+        sweep.kill()
+        sweep.wait()
+    assert not lock.exists(), f"worker {worker} still holds {lock.parent} 10 s after the sweep was killed"
+    assert gone < 5.0
+    assert not [p.name for p in lock.parent.iterdir() if ".tmp-" in p.name]
+    with OutputFolder(lock.parent, signals=False):  # a rerun takes the folder at once
+        pass

@@ -16,7 +16,11 @@ Where the variants run:
 Outputs in ``out_dir``: one folder per variant (its own CSV / PNG / USD and a ``result.json`` written when it
 ends) and ``summary.csv`` / ``summary.json`` (parameters, status, key figures, wall time of every variant),
 rewritten atomically as variants finish. A rerun skips the variants whose ``result.json`` says they succeeded with
-the same parameters; a failing variant is recorded with its error and the others go on.
+the same parameters on the same scene file; a result file that is corrupt, edited, of another format or of another
+scene file is not trusted (:func:`~warpnet.sweep_summary.read_result`): a warning names it and its variant runs
+again. A failing variant is recorded with its error and the others go on. The workers of the process pool end
+(through SIGTERM, so their outputs are cleaned up and their folders unlocked) when the sweep that started them is
+gone, e.g. killed with ``kill -9``; Ray tasks end with their driver by Ray's own supervision.
 """
 
 from __future__ import annotations
@@ -26,21 +30,23 @@ import itertools
 import json
 import os
 import re
+import signal
+import threading
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .io.files import OutputFolder, write_text
-from .sweep_summary import Summary, jsonable
+from .sweep_summary import RESULT, Summary, jsonable, read_result, scene_digest, seal
 
 SPIN_UP = "spin-up-beam"
 SPIN_UP_KEYS = ("network", "constants", "segments", "dt", "duration", "sample_dt", "omega", "ramp", "usd", "plot")
 """Sweepable arguments of :func:`~warpnet.run_spin_up`."""
 SCENE_RUN_KEYS = ("frames", "resolution")
 """Sweepable run options of a cloth scene (besides its dotted TOML keys)."""
-RESULT = "result.json"
 
 
 @dataclass
@@ -180,9 +186,12 @@ def check_variants(scene: str, variants: Sequence[Variant]) -> None:
     for v in variants:
         try:
             if scene == SPIN_UP:
+                from .beams.spinup import spin_up_settings
+
                 bad = sorted(set(v.params) - set(SPIN_UP_KEYS))
                 if bad:
                     raise ValueError(f"unknown key {bad[0]!r} for {SPIN_UP} (sweepable: {', '.join(SPIN_UP_KEYS)})")
+                spin_up_settings(**v.params)  # every value checked as run_spin_up will, nothing run
             else:
                 sc, _ = _scene_and_options(scene, v.params)
                 if "resolution" in v.params and sc.network["builder"] != "grid":
@@ -217,7 +226,7 @@ def run_variant(scene: str, params: dict, out_dir: str, device: str | None = Non
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    record = dict(params=params, status="ok", figures={}, error=None)
+    record = dict(scene_sha256=scene_digest(scene, SPIN_UP), params=params, status="ok", figures={}, error=None)
     try:
         record["figures"] = _run(scene, params, out, device)
     except Exception as exc:  # a failing variant is reported, the sweep goes on
@@ -226,7 +235,7 @@ def run_variant(scene: str, params: dict, out_dir: str, device: str | None = Non
         record["traceback"] = traceback.format_exc(limit=8)
     record["wall_s"] = round(time.perf_counter() - t0, 4)
     record["host"] = os.uname().nodename if hasattr(os, "uname") else ""
-    write_text(out / RESULT, json.dumps(record, indent=1, default=jsonable), overwrite=True)
+    write_text(out / RESULT, seal(record), overwrite=True)
     return record
 
 
@@ -294,25 +303,35 @@ def run_sweep(
 def _sweep_into(out: Path, scene, variants, address, workers, device, progress, on_variant, t0) -> SweepResult:
     # Finished variants are found by their parameters, whatever folder an earlier sweep gave them (adding a value
     # to a --set renumbers the variants).
-    earlier = {}
+    earlier, untrusted = {}, {}
+    digest = scene_digest(scene, SPIN_UP)
     for path in sorted(out.glob(f"*/{RESULT}")):
-        rec = _read_result(path.parent)
+        rec, why = read_result(path, digest)
         if rec is not None:
-            earlier.setdefault(_key(rec.get("params")), (path.parent.name, rec))
+            earlier.setdefault(_key(rec["params"]), (path.parent.name, rec))
+        else:
+            untrusted[path.parent.name] = why
     todo = []
     for v in variants:
         name, done = earlier.get(_key(v.params), (None, None))
-        if done is not None and done.get("status") == "ok":
-            v.name, v.status, v.wall_s, v.figures = name, "skipped", done.get("wall_s"), done.get("figures", {})
+        if done is not None and done["status"] == "ok":
+            v.name, v.status, v.wall_s, v.figures = name, "skipped", done["wall_s"], done["figures"]
             continue
         if name is not None:
             v.name = name  # a failed or interrupted variant runs again in its own folder
+        elif v.name in untrusted:  # its own folder, with a result that cannot be trusted: run it again there
+            warnings.warn(
+                f"sweep: {out / v.name / RESULT}: not trusted ({untrusted.pop(v.name)}); variant {v.name} runs again",
+                stacklevel=3,
+            )
         else:
             base, k = v.name, 1
             while (out / v.name / RESULT).exists():  # another variant's results: never overwrite them
                 k += 1
                 v.name = f"{base}-{k}"
         todo.append(v)
+    for name, why in untrusted.items():  # folders of no variant of this sweep: left as they are
+        warnings.warn(f"sweep: {out / name / RESULT}: not trusted ({why}); ignored", stacklevel=3)
     backend = "process pool" if address is None else f"Ray ({address})"
     summary = Summary(out, scene, variants, backend)
     summary.write()
@@ -353,7 +372,10 @@ def _run_pool(scene, todo, out, finished, *, address, workers, device, spent) ->
 
     n = max(1, min(len(todo), workers or os.cpu_count() or 1))
     # spawn: a fresh interpreter per worker (a forked Warp or CUDA context is not safe to use)
-    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=n, mp_context=mp.get_context("spawn"), initializer=die_with, initargs=(os.getpid(),)
+    )
+    with pool:
         futures = {pool.submit(run_variant, scene, v.params, str(out / v.name), device): v for v in todo}
         for fut in as_completed(futures):
             v = futures[fut]
@@ -362,6 +384,21 @@ def _run_pool(scene, todo, out, finished, *, address, workers, device, spent) ->
             except Exception as exc:  # the worker died (out of memory, a crash in native code)
                 rec = dict(status="failed", error=f"worker lost: {type(exc).__name__}: {exc}")
             finished(v, rec)
+
+
+def die_with(parent: int, poll: float = 0.2) -> None:
+    """In a worker process: end it when its parent ``parent`` is gone (a sweep killed with ``kill -9`` cannot stop
+    its pool): SIGTERM first, which a variant's :class:`~warpnet.io.files.OutputFolder` turns into a clean exit
+    (temporaries removed, folder unlocked), then ``os._exit`` after 30 s if that did not end it."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll)
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(30.0)
+        os._exit(128 + signal.SIGTERM)
+
+    threading.Thread(target=watch, name="warpnet-die-with-parent", daemon=True).start()
 
 
 def _run_ray(scene, todo, out, finished, *, address, workers, device, spent) -> None:
@@ -401,13 +438,6 @@ def _run_ray(scene, todo, out, finished, *, address, workers, device, spent) -> 
 
 
 # -- bookkeeping -------------------------------------------------------------------------------------------------
-def _read_result(folder: Path) -> dict | None:
-    try:
-        return json.loads((folder / RESULT).read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def _key(params) -> str:
     return json.dumps(params, sort_keys=True, default=jsonable)
 

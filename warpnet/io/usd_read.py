@@ -121,6 +121,8 @@ def _topology(label: str, prim, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     when = usd_checks.at(t, mesh.GetPointsAttr().GetTimeSamples())
     pts = as_float_array(f"{label}: mesh {prim.GetPath()}{when}: points", np.reshape(pts, (-1, 3)), (-1, 3))
     counts, idx = polygons(f"{label}: mesh {prim.GetPath()}", counts, idx, len(pts))
+    if not len(counts):
+        raise ValueError(f"{label}: mesh {prim.GetPath()} has no faces (faceVertexCounts is empty)")
     return pts, counts, idx
 
 

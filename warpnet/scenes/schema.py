@@ -82,20 +82,28 @@ _TABLES = (
 
 
 def _merge(data: dict, overrides: dict) -> dict:
-    """Deep copy of ``data`` with ``overrides`` merged in; keys may be dotted ("network.nx", "colliders.0.radius")."""
+    """Deep copy of ``data`` with ``overrides`` merged in; keys may be dotted ("network.nx", "colliders.0.radius").
+    A key that does not lead into the scene's tables and lists is a :class:`SceneError` naming it."""
     out = copy.deepcopy(data)
     for key, value in overrides.items():
         parts = key.split(".") if isinstance(key, str) else [key]
         node = out
-        for part in parts[:-1]:
-            node = node[int(part)] if isinstance(node, list) else node.setdefault(part, {})
-        last = parts[-1]
-        if isinstance(node, list):
-            node[int(last)] = value
-        elif isinstance(value, dict) and isinstance(node.get(last), dict):
-            node[last] = _merge(node[last], value)
-        else:
-            node[last] = copy.deepcopy(value)
+        for depth, part in enumerate(parts):
+            above = ".".join(map(str, parts[:depth])) or "the scene"
+            if isinstance(node, list):
+                if not str(part).isdigit() or int(part) >= len(node):
+                    raise SceneError(
+                        f"override {key} = {value!r}: {part!r} is not an index of {above} (a list of {len(node)})"
+                    )
+                part = int(part)
+            elif not isinstance(node, dict):
+                raise SceneError(f"override {key} = {value!r}: {above} = {node!r} is not a table")
+            if depth < len(parts) - 1:
+                node = node[part] if isinstance(node, list) else node.setdefault(part, {})
+            elif isinstance(node, dict) and isinstance(value, dict) and isinstance(node.get(part), dict):
+                node[part] = _merge(node[part], value)
+            else:
+                node[part] = copy.deepcopy(value)
     return out
 
 
@@ -408,7 +416,7 @@ def _material(t: _Table) -> ClothMaterial:
 def _collider(where: str, k: int, spec) -> dict:
     name = f"[[colliders]][{k}]"
     kind = spec.get("type") if isinstance(spec, dict) else None
-    if kind not in _SHAPES:
+    if not isinstance(kind, str) or kind not in _SHAPES:
         raise SceneError(f"{where}: {name}.type = {kind!r}: expected one of {', '.join(map(repr, _SHAPES))}")
     t = _Table(where, name, spec, {"type": ("s", None), "friction": ("0+", 0.5), "path": ("any", []), **_SHAPES[kind]})
     params = {key: t[key] for key in _SHAPES[kind] if t[key] is not None}
@@ -427,7 +435,7 @@ def _collider(where: str, k: int, spec) -> dict:
     out = []
     for j, p in enumerate(paths):
         ptype = p.get("type") if isinstance(p, dict) else None
-        if ptype not in _PATHS:
+        if not isinstance(ptype, str) or ptype not in _PATHS:
             raise SceneError(f"{where}: {name}.path[{j}].type = {ptype!r}: expected 'linear' or 'oscillation'")
         s = _Table(where, f"{name}.path[{j}]", p, {"type": ("s", None), **_PATHS[ptype]})
         prm = {key: s[key] for key in _PATHS[ptype]}
