@@ -38,7 +38,6 @@ from .implicit_kernels import (
     _apply_operator,
     _base,
     _finish,
-    _history_check,
     _invert_blocks,
     _mask,
     _precondition,
@@ -94,7 +93,8 @@ class ImplicitSolver(SemiImplicitSolver):
         """The Newton iterate (X^k, V^k) at the end of the step as a State, its T, M and term states scratch."""
         self._base = model.state()
         """The base (X_b, V_b) of the backward-Euler form: (X_n, V_n), or BDF2's combination of two steps."""
-        self._valid = wp.zeros(1, dtype=int, device=dev)
+        self._accel = wp.full(n, model.node_params.gravity, dtype=wp.vec3, device=dev)
+        """Each free node's acceleration at the end of the last step [m/s^2] (gravity before the first)."""
         if self.scheme == "bdf2":
             self._prev_x, self._prev_v, self._last_x, self._last_v = (vec() for _ in range(4))
         else:
@@ -137,11 +137,8 @@ class ImplicitSolver(SemiImplicitSolver):
         self._dt = h = float(dt) * (2.0 / 3.0 if bdf2 else 1.0)  # the step of the backward-Euler form
         trial, base = self._trial, self._base
         trial.tension_offset, trial.moment_offset = state_in.tension_offset, state_in.moment_offset
-        if bdf2:
-            self._valid.fill_(1)
-            inputs = [state_in.arrays, self._last_x, self._last_v]
-            wp.launch(_history_check, dim=n, inputs=inputs, outputs=[self._valid], device=dev)
-        inputs = [state_in.arrays, self._prev_x, self._prev_v, self._valid, int(bdf2), float(dt)]
+        inputs = [state_in.arrays, self._prev_x, self._prev_v, self._last_x, self._last_v, self._accel, int(bdf2)]
+        inputs.append(float(dt))
         outputs = [base.positions, base.velocities, self._velocity]
         wp.launch(_base, dim=n, inputs=inputs, outputs=outputs, device=dev)
         for _ in range(self.newton_iterations):
@@ -156,16 +153,16 @@ class ImplicitSolver(SemiImplicitSolver):
             self._solve()
             wp.launch(_update, dim=n, inputs=[nodes, self._dv], outputs=[self._velocity], device=dev)
         inputs = [nodes, state_in.arrays, base.arrays, self._velocity, h, wp.float64(dt)]
-        wp.launch(_finish, dim=n, inputs=inputs, outputs=[state_out.arrays], device=dev)
-        for driver in model.drivers:
-            driver.apply(state_out)
-        for term in self.post_step:
-            term(model, state_in, state_out, dt)
-        if bdf2:  # the history of the next step: this step's start, and where it ended
+        wp.launch(_finish, dim=n, inputs=inputs, outputs=[state_out.arrays, self._accel], device=dev)
+        if bdf2:  # the history of the next step: this step's start, and where the step itself ended
             wp.copy(self._prev_x, state_in.positions)
             wp.copy(self._prev_v, state_in.velocities)
             wp.copy(self._last_x, state_out.positions)
             wp.copy(self._last_v, state_out.velocities)
+        for driver in model.drivers:
+            driver.apply(state_out)
+        for term in self.post_step:
+            term(model, state_in, state_out, dt)
 
     def _solve(self) -> None:
         dev = self.model.device

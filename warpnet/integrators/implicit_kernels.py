@@ -10,29 +10,14 @@ from ..core.model import NodeParams, StateArrays
 
 
 @wp.kernel
-def _history_check(
-    # In:
-    state: StateArrays,
-    last_positions: wp.array(dtype=wp.vec3),
-    last_velocities: wp.array(dtype=wp.vec3),
-    # Out:
-    valid: wp.array(dtype=int),
-):
-    # the history belongs to this state only if the state is where the last step left off (valid preset to 1)
-    i = wp.tid()
-    dx = state.positions[i] - last_positions[i]
-    dv = state.velocities[i] - last_velocities[i]
-    if wp.dot(dx, dx) + wp.dot(dv, dv) != 0.0:
-        valid[0] = 0
-
-
-@wp.kernel
 def _base(
     # In:
     state: StateArrays,
     prev_positions: wp.array(dtype=wp.vec3),
     prev_velocities: wp.array(dtype=wp.vec3),
-    valid: wp.array(dtype=int),
+    last_positions: wp.array(dtype=wp.vec3),
+    last_velocities: wp.array(dtype=wp.vec3),
+    accel: wp.array(dtype=wp.vec3),
     bdf2: int,
     dt: float,
     # Out:
@@ -40,9 +25,11 @@ def _base(
     base_velocities: wp.array(dtype=wp.vec3),
     velocity: wp.array(dtype=wp.vec3),
 ):
-    # Euler: the base is (X_n, V_n). BDF2: ((4 X_n - X_{n-1}) / 3, (4 V_n - V_{n-1}) / 3), the step then 2 dt / 3;
-    # without a history (the first step, or a state that is not where the last step ended) X_{n-1} = X_n - dt V_n,
-    # V_{n-1} = V_n, the history of a uniform motion
+    # Euler: the base is (X_n, V_n). BDF2: ((4 X_n - X_{n-1}) / 3, (4 V_n - V_{n-1}) / 3), the step then 2 dt / 3.
+    # A node's history holds only where the last step left it as it is now (last_*: the step's own result, before
+    # drivers and post-step terms); a node a collider, a contact correction or the caller moved since, or the first
+    # step, takes the history of a uniformly accelerated motion, X_{n-1} = X_n - dt V_n, V_{n-1} = V_n - dt A with A
+    # the node's last acceleration (gravity before the first step), which keeps the start second order where A is.
     i = wp.tid()
     x = state.positions[i]
     v = state.velocities[i]
@@ -50,8 +37,10 @@ def _base(
     bv = v
     if bdf2 != 0:
         xm = x - dt * v
-        vm = v
-        if valid[0] != 0:
+        vm = v - dt * accel[i]
+        dx = x - last_positions[i]
+        dv = v - last_velocities[i]
+        if wp.dot(dx, dx) + wp.dot(dv, dv) == 0.0:
             xm = prev_positions[i]
             vm = prev_velocities[i]
         bx = (4.0 * x - xm) / 3.0
@@ -177,6 +166,7 @@ def _finish(
     dt64: wp.float64,
     # Out:
     state_out: StateArrays,
+    accel: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
     v = wp.vec3(0.0)  # pinned and driven nodes stay put; drivers then write their X, V (eq. 28)
@@ -184,6 +174,7 @@ def _finish(
     if nodes.inv_mass[i] > 0.0:
         v = velocity[i]
         x = base.positions[i] + dt * v  # eq. (42)
+        accel[i] = (v - base.velocities[i]) / dt  # eq. (43)'s acceleration at the end of the step
     state_out.velocities[i] = v
     state_out.positions[i] = x
     if i == 0:
