@@ -111,7 +111,6 @@ add(
     "usd in a subfolder of --out",
     lambda tmp: run_scene_in(tmp, extra='[output]\nusd = "sub/x.usda"'),
     Ok(lambda s: Path(s["usd"]).is_file() and Path(s["usd"]).parent.name == "sub"),
-    slow=True,
 )
 
 # -- command line -------------------------------------------------------------------------------------------------
