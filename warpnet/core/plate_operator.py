@@ -56,7 +56,8 @@ def plate_operator(positions, triangles, directions, fixed=None):
     tri = np.asarray(triangles, dtype=np.int64)
     n, f = len(x), len(tri)
     fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
-    nrm = np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]])
+    x0 = _rows(x, tri[:, 0])
+    nrm = np.cross(_rows(x, tri[:, 1]) - x0, _rows(x, tri[:, 2]) - x0)
     area2 = np.linalg.norm(nrm, axis=1)
     bad = np.flatnonzero(area2 <= 1e-300)
     if len(bad):
@@ -72,8 +73,9 @@ def plate_operator(positions, triangles, directions, fixed=None):
     ne = len(edges)
     # edge frames: t along (a -> b), N the mean normal of the adjacent triangles, nu = N x t
     a, b = edges[:, 0], edges[:, 1]
-    ell = np.linalg.norm(x[b] - x[a], axis=1)
-    t = (x[b] - x[a]) / ell[:, None]
+    t = _rows(x, b) - _rows(x, a)
+    ell = np.linalg.norm(t, axis=1)
+    t /= ell[:, None]
     en = _scatter_rows(inv.reshape(-1), np.repeat(nhat, 3, axis=0), ne)
     en /= np.linalg.norm(en, axis=1, keepdims=True)
     nu = np.cross(en, t)
@@ -116,6 +118,11 @@ def plate_operator(positions, triangles, directions, fixed=None):
     return start, unode, coef, area[kept], kept
 
 
+def _rows(a: np.ndarray, idx) -> np.ndarray:
+    """a[idx] along the first axis (np.take: several times faster than fancy indexing for rows)."""
+    return np.take(a, idx, axis=0)
+
+
 def _scatter_rows(idx: np.ndarray, val: np.ndarray, size: int) -> np.ndarray:
     """The rows of ``val`` (k, c) summed into (size, c) at ``idx`` (k,), in the order of ``idx``."""
     return np.stack([np.bincount(idx, weights=val[:, j], minlength=size) for j in range(val.shape[1])], axis=1)
@@ -148,15 +155,17 @@ def _triangle_stencils(x, tri, frames, inv, stencils, n):
     nodes, scale, parts = [], [], []  # per slot: its stencil then its two ends; their factors; the parts they scale
     for i in range(3):
         p, q = tri[:, (i + 1) % 3], tri[:, (i + 2) % 3]
-        li = np.linalg.norm(x[q] - x[p], axis=1)
-        o = np.cross(x[q] - x[p], nhat)
+        side = _rows(x, q) - _rows(x, p)
+        li = np.linalg.norm(side, axis=1)
+        o = np.cross(side, nhat)
         o /= np.linalg.norm(o, axis=1, keepdims=True)
         o1, o2 = np.einsum("ij,ij->i", o, e1), np.einsum("ij,ij->i", o, e2)
         e = inv[:, i]
         w = li / area
-        parts += [_sym(nu[e], e1, e2, o1, o2, w), _sym(t[e] / ell[e, None], e1, e2, o1, o2, w)]  # along nu, t/l
-        nodes += [sten[e], edges[e]]
-        scale += [alpha[e], np.broadcast_to([-1.0, 1.0], (m, 2))]  # alpha_k; w_b - w_a
+        along_t = _rows(t, e) / _rows(ell, e)[:, None]
+        parts += [_sym(_rows(nu, e), e1, e2, o1, o2, w), _sym(along_t, e1, e2, o1, o2, w)]  # along nu, t/l
+        nodes += [_rows(sten, e), _rows(edges, e)]
+        scale += [_rows(alpha, e), np.broadcast_to([-1.0, 1.0], (m, 2))]  # alpha_k; w_b - w_a
     width = 3 * (k + 2)
     part = np.concatenate([np.r_[np.full(k, 2 * i), 2 * i + 1, 2 * i + 1] for i in range(3)])  # of each column
     # each row's entries by node, ties in column order (padding, node n, last): a node's terms summed in slot order
@@ -168,7 +177,7 @@ def _triangle_stencils(x, tri, frames, inv, stencils, n):
     first[:, 1:] = node[:, 1:] != node[:, :-1]
     base = np.arange(m)[:, None]
     factor = np.concatenate(scale, axis=1).reshape(-1)[(base * width + col).reshape(-1)]
-    vec = np.stack(parts, axis=1).reshape(-1, 3)[(base * 6 + part[col]).reshape(-1)]
+    vec = _rows(np.stack(parts, axis=1).reshape(-1, 3), (base * 6 + part[col]).reshape(-1))
     group = np.cumsum(first.reshape(-1)) - 1
     coef = np.stack([np.bincount(group, weights=factor * vec[:, c]) for c in range(3)], axis=1)
     node = node[first]
@@ -240,8 +249,8 @@ def _normal_slope_weights(x, edges, sten, t, nu, ell, held) -> tuple[np.ndarray,
     design's singular values spread by more than 1 / ``SV_RATIO``).
     """
     valid = sten >= 0
-    mid = 0.5 * (x[edges[:, 0]] + x[edges[:, 1]])
-    d = x[np.maximum(sten, 0)] - mid[:, None, :]
+    mid = 0.5 * (_rows(x, edges[:, 0]) + _rows(x, edges[:, 1]))
+    d = _rows(x, np.maximum(sten, 0)) - mid[:, None, :]
     u, v = np.einsum("ekj,ej->ek", d, t), np.einsum("ekj,ej->ek", d, nu)
     wgt = 1.0 / (1.0 + (u * u + v * v) / (ell * ell)[:, None])
     alpha = np.zeros(sten.shape)
