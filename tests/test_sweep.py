@@ -179,6 +179,7 @@ def test_result_files_name_what_is_wrong_with_them(tmp_path):
         assert read_result(path, "ab") == (None, said)
 
 
+@pytest.mark.slow
 def test_pool_workers_end_with_a_killed_sweep(tmp_path):
     """kill -9 of a sweep: its pool worker ends within a second or two, cleanly (its variant folder unlocked, no
     temporaries), so that a rerun can take the folder at once."""
