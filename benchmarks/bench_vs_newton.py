@@ -225,7 +225,8 @@ def _drape_entries(args, n: int, first: bool) -> list:
     frames = int(3 * FPS) if n in args.full_drape else args.frames
     configs = [dict(variant="none"), dict(variant="list")]
     for steps in args.implicit_steps:
-        configs += [dict(variant=v, integrator="implicit", steps=steps) for v in ("none", "list")]
+        for scheme in args.implicit_schemes:
+            configs += [dict(variant=v, integrator="implicit", steps=steps, scheme=scheme) for v in ("none", "list")]
     entries = [("drape", warpnet_drapes, (n, args.device, configs, frames))]
     if not args.no_newton:
         newton_cfg = [("vbd", False), ("vbd", True), ("semi_implicit", False)]
@@ -276,6 +277,7 @@ def main(argv=None) -> int:
     p.add_argument(
         "--implicit-steps", type=int, nargs="*", default=[5, 10], help="implicit integrator: steps per frame"
     )
+    p.add_argument("--implicit-schemes", nargs="*", default=["euler"], help="implicit integrator: euler, bdf2")
     p.add_argument("--substeps", type=int, default=200, help="cloth table: substeps per timed frame")
     p.add_argument("--repeats", type=int, default=7, help="cloth table: timed frames")
     p.add_argument("--no-newton", action="store_true")
@@ -351,7 +353,7 @@ def print_summary(results: dict) -> None:
         ref = vbd.get((r["n"], r["self_contact"] != "none"))
         if ref:
             extra += f" {r['s_per_sim_s'] / ref:.2f}x VBD"
-        opts = {k: r[k] for k in ("accumulate", "edge_pass", "integrator") if k in r}
+        opts = {k: r[k] for k in ("accumulate", "edge_pass", "integrator", "scheme") if k in r}
         if "cg" in r:
             extra += f" cg {r['cg']['iterations_mean']:.1f}"
         print(

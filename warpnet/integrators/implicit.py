@@ -68,7 +68,7 @@ class ImplicitSolver(SemiImplicitSolver):
         *,
         force_terms=(),
         post_step=(),
-        scheme: str = "bdf2",
+        scheme: str = "euler",
         newton_iterations: int = 1,
         tol: float = 1e-3,
         maxiter: int = 200,
@@ -76,9 +76,12 @@ class ImplicitSolver(SemiImplicitSolver):
         super().__init__(model, force_terms=force_terms, post_step=post_step, accumulate="scatter")
         self._reset_forces = False  # the force buffer is filled afresh at every iterate
         if scheme not in ("euler", "bdf2"):
-            raise ValueError(f"scheme = {scheme!r}: expected 'bdf2' (second order, default) or 'euler' (first order)")
+            raise ValueError(
+                f"scheme = {scheme!r}: expected 'euler' (backward Euler, default) or 'bdf2' (second order)"
+            )
         self.scheme = scheme
-        """"bdf2" (second order) or "euler" (backward Euler, first order)."""
+        """"euler" (backward Euler, first order, L-stable: the default) or "bdf2" (second order: less numerical
+        damping of smooth motion, less robust in contact at large steps; docs/integrators.md)."""
         self.newton_iterations = count("newton_iterations", newton_iterations, minimum=1, maximum=100)
         self.tol = positive("tol", tol)
         if self.tol >= 1.0:
