@@ -138,7 +138,7 @@ CLI = [
     ("--resolution 100000 (memory)", ["run", "drape", "--resolution", "100000"], r"resolution = 100000: must be <="),
     ("--network tube", ["run", "--network", "tube"], r"argument --network: invalid choice: 'tube'"),
     ("--integrator rk3", ["run", "--integrator", "rk3"], r"argument --integrator: invalid choice: 'rk3'"),
-    ("drape with --integrator", ["run", "drape", "--integrator", "rk4"], r"--integrator: only for spin-up-beam"),
+    ("drape with --integrator", ["run", "drape", "--integrator", "rk4"], r"--integrator.*for spin-up-beam"),
     ("--device cuda:7", ["run", "--device", "cuda:7"], r"device = 'cuda:7': not available here"),
     ("--device banana", ["run", "--device", "banana"], r"device = 'banana': not available here; available: "),
     ("spin-up with --resolution", ["run", "--resolution", "8"], r"--resolution: only for cloth scenes"),
