@@ -189,7 +189,7 @@ def cloth_substeps(n: int, policy: str, device, variants: list, substeps: int, r
     in a Simulator graph, for each variant: "split" (fuse=False), "fused" (default on CUDA) or "gather"; frames
     timed round-robin. max |dX| against the first variant after the same frames."""
     x, edges, _, top = common.cloth_grid(n, 0.01)
-    elbows = common.fast_elbows(x, edges, policy) if policy != "none" else "none"
+    elbows = warpnet.enumerate_elbows(x, edges, policy) if policy != "none" else "none"
     model = warpnet.Model.from_arrays(x, edges, 1e-3, 1e3, 1e-3, elbows, device, pinned=top, gravity=(0.0, 0.0, -9.81))
     sims = []
     for variant in variants:

@@ -24,7 +24,7 @@ import warpnet  # noqa: E402
 
 def build_warpnet(grid, policy: str, args, device):
     x, edges, _, top = grid
-    elbows = common.fast_elbows(x, edges, policy)  # == warpnet.enumerate_elbows(x, edges, policy), vectorised
+    elbows = warpnet.enumerate_elbows(x, edges, policy)
     return warpnet.Model.from_arrays(
         x,
         edges,

@@ -208,16 +208,14 @@ def beam_throughput(args, device) -> list:
 
 
 def self_check(device) -> None:
-    """The bulk builders equal the reference ones: fast_elbows == warpnet.enumerate_elbows, mesh_bending_edges ==
-    MeshAdjacency, and cloth_grid's triangles / particles == add_cloth_grid's."""
+    """The bulk builders equal the reference ones: mesh_bending_edges == MeshAdjacency, and cloth_grid's triangles /
+    particles == add_cloth_grid's."""
     import newton
     from newton.utils import MeshAdjacency
 
     for n in (2, 3, 6, 11):
         for shear in (False, True):
             x, e, t, top = common.cloth_grid(n, 0.01, shear=shear)
-            for pol in ("all", "straight", "none"):
-                assert np.array_equal(common.fast_elbows(x, e, pol), warpnet.enumerate_elbows(x, e, pol)), (n, pol)
             assert np.array_equal(common.mesh_bending_edges(t), MeshAdjacency(t).edge_indices), n
         b = newton.ModelBuilder()
         b.add_cloth_grid(
@@ -236,6 +234,6 @@ def self_check(device) -> None:
         assert np.array_equal(np.asarray(b.edge_indices), common.mesh_bending_edges(t)), n
         assert np.array_equal(np.flatnonzero(np.asarray(b.particle_mass) == 0.0), top), n
     print(
-        "self-check passed: fast_elbows == warpnet.enumerate_elbows, mesh_bending_edges == MeshAdjacency, "
+        "self-check passed: mesh_bending_edges == MeshAdjacency, "
         "cloth_grid == add_cloth_grid (particles, triangles, bending edges, pinned top row)"
     )

@@ -157,44 +157,6 @@ def mesh_bending_edges(triangles: np.ndarray) -> np.ndarray:
     return out[np.argsort(first, kind="stable")]
 
 
-def fast_elbows(positions: np.ndarray, edges: np.ndarray, policy: str = "all", straight_tol: float = 1e-3):
-    """The elbows (i, p, q), p > q, that ``warpnet.enumerate_elbows(positions, edges, policy)`` returns, in the
-    same order (by i, p, q), vectorised over nodes of equal degree (warpnet's loops over nodes in Python, which is
-    slow for 4M-node grids). ``edges`` must already be oriented B < E (``cloth_grid`` does that)."""
-    if policy == "none" or len(edges) == 0:
-        return np.zeros((0, 3), dtype=np.int64)
-    n = len(positions)
-    node = np.concatenate([edges[:, 0], edges[:, 1]])
-    edge = np.concatenate([np.arange(len(edges)), np.arange(len(edges))])
-    order = np.lexsort((edge, node))
-    node, edge = node[order], edge[order]
-    starts = np.searchsorted(node, np.arange(n + 1))
-    deg = np.diff(starts)
-    blocks = []
-    for d in np.unique(deg[deg >= 2]):
-        nodes = np.flatnonzero(deg == d)
-        inc = edge[starts[nodes][:, None] + np.arange(d)[None, :]]  # (nodes, d), sorted edge ids
-        q, p = np.triu_indices(d, k=1)  # q < p, ordered as warpnet's all_elbows
-        blocks.append(np.stack([np.repeat(nodes, len(p)), inc[:, p].ravel(), inc[:, q].ravel()], axis=1).reshape(-1, 3))
-    if not blocks:
-        return np.zeros((0, 3), dtype=np.int64)
-    el = np.concatenate(blocks)
-    # warpnet orders by node, then by the position of (p, q) in np.triu_indices over the sorted incident edges;
-    # within one node the blocks above are already in that order, so a stable sort on the node suffices.
-    el = el[np.argsort(el[:, 0], kind="stable")]
-    if policy == "straight":
-        i, p, q = el[:, 0], el[:, 1], el[:, 2]
-        j = np.where(edges[p, 0] == i, edges[p, 1], edges[p, 0])
-        k = np.where(edges[q, 0] == i, edges[q, 1], edges[q, 0])
-        u = positions[j] - positions[i]
-        w = positions[k] - positions[i]
-        theta = np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w))
-        el = el[np.pi - theta <= straight_tol]
-    elif policy != "all":
-        raise ValueError(f"policy {policy!r}: expected 'all', 'straight' or 'none'")
-    return el.astype(np.int64)
-
-
 # ---------------------------------------------------------------------------------------------------------------
 # Timing
 # ---------------------------------------------------------------------------------------------------------------

@@ -89,7 +89,15 @@ def bench_size(n: int, args, device) -> None:
     # --- 1. elbow kernel: baseline b79bba6 / shipped now / unnormalised (libm) / unnormalised + poly atan2 ----
     for policy in ("straight", "all"):
         model = warpnet.Model.from_arrays(
-            x, edges, 1e-3, 1e3, 1e-3, common.fast_elbows(x, edges, policy), device, pinned=top, gravity=(0, 0, -9.81)
+            x,
+            edges,
+            1e-3,
+            1e3,
+            1e-3,
+            warpnet.enumerate_elbows(x, edges, policy),
+            device,
+            pinned=top,
+            gravity=(0, 0, -9.81),
         )
         rng = np.random.default_rng(0)
         # a bent, stretched state (as the cloth is once it moves): libm's atan2f takes its general path here;
