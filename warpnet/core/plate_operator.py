@@ -52,7 +52,7 @@ def plate_operator(positions, triangles, directions, fixed=None):
         (nnz, 3) [1/m^2]), the rest triangle areas [m^2] (f_kept,) and the indices of the kept triangles (those
         whose stencil has a free node).
     """
-    x = np.asarray(positions, dtype=np.float64)
+    x = np.ascontiguousarray(positions, dtype=np.float64)  # np.take copies a strided array at every call
     tri = np.asarray(triangles, dtype=np.int64)
     n, f = len(x), len(tri)
     fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
@@ -100,7 +100,8 @@ def plate_operator(positions, triangles, directions, fixed=None):
     area = 0.5 * area2
     # the triangles of widened edges apart, so that the others' arrays keep the 1-ring width
     wide = singular[inv].any(axis=1)
-    stencils = ((edges, sten[:, :narrow], alpha[:, :narrow], t, nu, ell), (edges, sten, alpha, t, nu, ell))
+    cut = (np.ascontiguousarray(a[:, :narrow]) for a in (sten, alpha))  # contiguous: np.take copies a view whole
+    stencils = ((edges, *cut, t, nu, ell), (edges, sten, alpha, t, nu, ell))
     frames = (nhat, e1, e2, area)
     parts = [(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))]
     parts += [
