@@ -1,7 +1,8 @@
 """The plate-bending stencil of a triangle mesh (:func:`plate_operator`), built once from the rest geometry in float64:
 per triangle, the coefficients c_Tk of S_T = sum_k c_Tk (n_T . (x_k - x_T0)) (see :mod:`warpnet.core.plate`).
 
-Everything is vectorised over edges and triangles, in chunks of ``CHUNK`` rows (a 1024^2 sheet in bounded memory).
+Everything is vectorised over edges and triangles, in chunks of ``CHUNK`` rows (a 1024^2 sheet in bounded memory,
+the chunks on every core: :mod:`warpnet.core.threads`).
 The weighted least-squares fits of the edge slopes are solved by their normal equations on coordinates scaled by
 the edge length (a vectorised Cholesky factorisation of the 6 x 6 or 3 x 3 Gram matrix, whose conditioning is then
 that of the stencil's shape, not of its size); a fit that this cannot settle to rounding (its estimated condition
@@ -14,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .sheet_term import material_frame
+from .threads import thread_map
 
 SLOPE_BOUND = 4.0
 """Largest l sum_k |alpha_k| [-] of an edge's 1-ring slope stencil kept as it is, l the edge's length; above it the
@@ -86,9 +88,12 @@ def plate_operator(positions, triangles, directions, fixed=None):
     held &= fixed[np.maximum(sten, 0)]
     alpha = np.zeros(sten.shape)  # (ne, K): dw/dnu at the midpoint
     singular = np.zeros(ne, dtype=bool)
-    for s in range(0, ne, CHUNK):
+
+    def fit(s):  # the edges s, s + 1, ... (their slope weights into alpha and singular)
         c = slice(s, s + CHUNK)
         alpha[c], singular[c] = _normal_slope_weights(x, edges[c], sten[c], t[c], nu[c], ell[c], held[c])
+
+    thread_map(fit, range(0, ne, CHUNK))
     # an ill-conditioned fit (a free edge's one-sided stencil whose inner nodes lie at nearly one distance from it)
     # has weights far above a regular one's; widen it too (docs/cloth_model.md, "Free edges")
     singular |= (ell * np.abs(alpha).sum(axis=1) > SLOPE_BOUND) & (held.sum(axis=1) < 3)
@@ -104,9 +109,10 @@ def plate_operator(positions, triangles, directions, fixed=None):
     stencils = ((edges, *cut, t, nu, ell), (edges, sten, alpha, t, nu, ell))
     frames = (nhat, e1, e2, area)
     parts = [(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))]
-    parts += [
-        _assemble(x, tri, frames, inv, np.arange(s, min(s + CHUNK, f)), wide, stencils, n) for s in range(0, f, CHUNK)
-    ]
+    parts += thread_map(
+        lambda s: _assemble(x, tri, frames, inv, np.arange(s, min(s + CHUNK, f)), wide, stencils, n),
+        range(0, f, CHUNK),
+    )
     urow, unode, coef = (np.concatenate([p[k] for p in parts]) for k in range(3))
     has_free = np.bincount(urow, weights=(~fixed[unode]).astype(np.float64), minlength=f) > 0
     kept = np.flatnonzero(has_free)
