@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .statics import LinearStatics
+from .threads import thread_map
 from .topology import edge_lengths
 
 DENSE_BELOW = 3000
@@ -63,8 +64,8 @@ def critical_time_step(model, *, exact: bool = False) -> float:
         j = model.elbow_stiffness_np
         weights = np.concatenate([j * g * total for g in (gp + gq, gp, gq)])  # apex, far ends p and q
         row += np.bincount(ijk.T.reshape(-1), weights=weights, minlength=nn)[:, None]
-    for term in model.terms:  # membrane and plate: row sums of their rest stiffness
-        row += term.stiffness_rows(x)
+    for rows in thread_map(lambda term: term.stiffness_rows(x), model.terms):  # membrane and plate, side by side
+        row += rows  # the row sums of their rest stiffness
     lam = (row * inv_m[:, None]).max()
     if lam <= 0:
         return float("inf")
