@@ -210,20 +210,19 @@ class PlateBending(SheetTerm):
         tri = self.triangles
         nn = np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]])
         nhat = np.abs(nn / np.linalg.norm(nn, axis=1, keepdims=True))
-        rows = np.zeros((n, 3))
+        ksum = np.zeros(len(self.stencil_node))  # sum_m A |c_l . C c_m| of every stencil entry l
         length = np.diff(self.stencil_start)
         for size in np.unique(length):  # the triangles of one stencil size at once, in chunks that stay in cache
             of_size = np.flatnonzero(length == size)
             for chunk in np.array_split(of_size, max(1, len(of_size) * size * size // 1_000_000)):
                 k_idx = self.stencil_start[chunk][:, None] + np.arange(size)[None, :]
-                c = self.stencil_coef[k_idx]  # (t, L, 3)
+                c = np.take(self.stencil_coef, k_idx, axis=0)  # (t, L, 3)
                 rc = voigt_np(self.voigt[chunk], c.transpose(1, 0, 2)).transpose(1, 0, 2)
-                k = self.area[chunk][:, None, None] * np.abs(np.matmul(c, rc.transpose(0, 2, 1)))
-                nt = nhat[chunk]
-                contrib = (k.sum(axis=2)[:, :, None] * nt[:, None, :] * nt.sum(axis=1)[:, None, None]).reshape(-1, 3)
-                node = self.stencil_node[k_idx].reshape(-1)
-                rows += np.stack([np.bincount(node, weights=contrib[:, j], minlength=n) for j in range(3)], axis=1)
-        return rows
+                k = np.abs(np.matmul(c, rc.transpose(0, 2, 1))).sum(axis=2)
+                ksum[k_idx] = self.area[chunk][:, None] * k
+        nt = np.take(nhat, self._rows(), axis=0)
+        contrib = ksum[:, None] * nt * nt.sum(axis=1, keepdims=True)
+        return np.stack([np.bincount(self.stencil_node, weights=contrib[:, j], minlength=n) for j in range(3)], axis=1)
 
     # -- device ----------------------------------------------------------------------------------------------------
     def bind(self, device) -> None:
