@@ -19,7 +19,7 @@ from pathlib import Path
 
 SPIN_UP = "spin-up-beam"
 BEAM_OPTIONS = ("network", "segments", "constants", "dt", "duration", "no_usd", "no_plot")
-SCENE_INTEGRATORS = ("explicit", "implicit")
+SCENE_INTEGRATORS = ("explicit", "implicit", "bdf2")
 CLOTH_OPTIONS = ("resolution", "frames", "start_frame")
 
 
@@ -79,11 +79,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--integrator",
-        choices=(*INTEGRATORS, *SCENE_INTEGRATORS),
+        choices=tuple(dict.fromkeys((*INTEGRATORS, *SCENE_INTEGRATORS))),
         default=None,
-        help=f"{SPIN_UP}: symplectic-euler (default) or Payre's semi-implicit Runge-Kutta of order 1, 2 or 4; cloth "
-        "scenes: explicit (symplectic Euler, the scene's substeps) or implicit (backward Euler, 5 steps per 1/30 s "
-        "frame); docs/integrators.md",
+        help=f"{SPIN_UP}: symplectic-euler (default), Payre's semi-implicit Runge-Kutta of order 1, 2 or 4 read "
+        "literally, implicit (backward Euler) or bdf2, these at dt = 1e-3 s; cloth scenes: explicit (symplectic "
+        "Euler, the scene's substeps), implicit (backward Euler) or bdf2, 5 steps per 1/30 s frame; "
+        "docs/integrators.md",
     )
     beam.add_argument(
         "--dt",
@@ -171,7 +172,7 @@ def _run_spin_up(args) -> int:
     given = _given(args, CLOTH_OPTIONS)
     if given:
         raise UsageError(f"{', '.join(given)}: only for cloth scenes, not for {SPIN_UP}")
-    if args.integrator in SCENE_INTEGRATORS:
+    if args.integrator is not None and args.integrator not in INTEGRATORS:
         raise UsageError(f"--integrator {args.integrator}: for cloth scenes; {SPIN_UP} takes {', '.join(INTEGRATORS)}")
     result = run_spin_up(
         args.network or "box",
@@ -205,10 +206,16 @@ def _run_scene(args) -> int:
     sc = scenes.load_scene(path) if path.suffix == ".toml" or path.exists() else scenes.builtin_scene(args.scene)
     if args.integrator is not None:
         if args.integrator not in SCENE_INTEGRATORS:
-            raise UsageError(f"--integrator {args.integrator}: for {SPIN_UP}; a cloth scene takes explicit or implicit")
-        # the scene's own substeps are for its own integrator: the other one takes its default step
-        if args.integrator != sc.integrator["kind"]:
-            sc = sc.with_overrides({"integrator.kind": args.integrator, "integrator.dt": "auto"})
+            raise UsageError(
+                f"--integrator {args.integrator}: for {SPIN_UP}; a cloth scene takes {', '.join(SCENE_INTEGRATORS)}"
+            )
+        kind = "explicit" if args.integrator == "explicit" else "implicit"
+        over = {"integrator.kind": kind}
+        if kind == "implicit":
+            over["integrator.scheme"] = "bdf2" if args.integrator == "bdf2" else "euler"
+        if kind != sc.integrator["kind"]:  # the scene's own substeps are for its own integrator
+            over["integrator.dt"] = "auto"
+        sc = sc.with_overrides(over)
     overrides = {}
     if args.resolution is not None:
         overrides["resolution"] = args.resolution

@@ -37,12 +37,14 @@ MAX_CALIBRATED = {"box": 100, "chain": 1000}
 MAX_FRAMES = 100_000_000
 """Most samples a run accepts (its Y(t) is kept in memory)."""
 
-INTEGRATORS = ("symplectic-euler", "rk1", "rk2", "rk4")
-"""``--integrator`` choices: the default substep (:class:`~warpnet.SemiImplicitSolver`) or Payre's semi-implicit
-Runge-Kutta scheme of order 1, 2 or 4 (:class:`~warpnet.core.rk.SemiImplicitRK`, docs/integrators.md)."""
+INTEGRATORS = ("symplectic-euler", "rk1", "rk2", "rk4", "implicit", "bdf2")
+"""``--integrator`` choices: the default substep (:class:`~warpnet.SemiImplicitSolver`), Payre's semi-implicit
+Runge-Kutta scheme of order 1, 2 or 4 read literally (:class:`~warpnet.core.rk.SemiImplicitRK`), or the implicit
+integrator (:class:`~warpnet.integrators.ImplicitSolver`): backward Euler or BDF2 (docs/integrators.md)."""
 
 PAPER_TAU = 1e-3
-"""The step of Payre's semi-implicit RK4 in sec. 5 [s]: the default step of the ``rk*`` integrators."""
+"""The step of Payre's semi-implicit RK4 in sec. 5 [s]: the default step of the ``rk*`` and implicit
+integrators."""
 
 
 @dataclass
@@ -178,7 +180,7 @@ def run_spin_up(
     written under temporary names and renamed, inside a locked :class:`~warpnet.io.files.OutputFolder`.
 
     ``integrator`` is one of :data:`INTEGRATORS`; the default step ``dt`` is half the explicit stability limit for
-    symplectic Euler and the paper's 1e-3 s for the semi-implicit Runge-Kutta schemes.
+    symplectic Euler and the paper's 1e-3 s for the others.
     """
     run = spin_up_settings(
         network,
@@ -287,7 +289,13 @@ def _run(r: _Run, folder) -> SpinUpResult:
     spin = r.spin
     model = net.model(r.device, drivers=[RigidRotation(net.clamp, spin)])
     solver = None
-    if r.integrator != "symplectic-euler":
+    if r.integrator in ("implicit", "bdf2"):
+        from ..integrators import ImplicitSolver
+
+        # a CG tolerance of 1e-5: at 1e-3 the relative error of each step's solve shows in Y(t) (docs/integrators.md)
+        scheme = "euler" if r.integrator == "implicit" else "bdf2"
+        solver = ImplicitSolver(model, scheme=scheme, tol=1e-5, maxiter=500)
+    elif r.integrator != "symplectic-euler":
         from ..core.rk import SemiImplicitRK
 
         solver = SemiImplicitRK(model, order=int(r.integrator[2:]))

@@ -250,7 +250,7 @@ class Scene:
         if it["kind"] == "implicit":
             from ..integrators import ImplicitSolver
 
-            opts = {k: it[k] for k in ("newton_iterations", "tol", "maxiter")}
+            opts = {k: it[k] for k in ("scheme", "newton_iterations", "tol", "maxiter")}
             solver = ImplicitSolver(model, force_terms=force_terms, post_step=post_step, **opts)
         else:
             solver = SemiImplicitSolver(model, force_terms=force_terms, post_step=post_step)

@@ -31,7 +31,8 @@ A scene file (SI units throughout; every table but [network] and [material] is o
     [integrator]  kind ("explicit": symplectic Euler, default | "implicit": backward Euler, large steps,
                   docs/integrators.md), substeps per frame or dt [s] (dt = 1 / (fps substeps) exactly) or
                   dt = "auto" (explicit: safety x the explicit limit, safety = 0.5 by default; implicit: at most
-                  1/150 s), damping [1/s], device; implicit only: newton_iterations (1), tol (CG, 1e-2), maxiter (200)
+                  1/150 s), damping [1/s], device; implicit only: scheme ("euler" | "bdf2"), newton_iterations (1),
+                  tol (CG, 1e-2), maxiter (200)
     [run]         duration [s], fps [1/s]
     [output]      usd (file name in the output folder), mesh, edges, points, color_by ("auto": "stress" for a
                   sheet cloth, "tension" otherwise | "tension" | "stress" | "moment" | "speed" | "none"),
@@ -162,6 +163,7 @@ _WIND = {
 _GUST = {"amplitude": ("v3", _REQUIRED), "frequency": ("0+", 0.5), "phase": ("f", 0.0)}
 _INTEGRATOR = {
     "kind": (("explicit", "implicit"), "explicit"),
+    "scheme": (("euler", "bdf2"), "euler"),
     "newton_iterations": ("i1", 1),
     "tol": ("+", 1e-2),
     "maxiter": ("i1", 200),
