@@ -176,10 +176,12 @@ def _triangle_stencils(x, tri, frames, inv, stencils, n):
     width = 3 * (k + 2)
     part = np.concatenate([np.r_[np.full(k, 2 * i), 2 * i + 1, 2 * i + 1] for i in range(3)])  # of each column
     # each row's entries by node, ties in column order (padding, node n, last): a node's terms summed in slot order
+    shift = (width - 1).bit_length()
+    small = np.int32 if (n + 1) << shift < 2**31 else np.int64
     nodes = np.concatenate(nodes, axis=1)
-    key = np.where(nodes >= 0, nodes, n) * width + np.arange(width)
+    key = (np.where(nodes >= 0, nodes, n).astype(small) << shift) | np.arange(width, dtype=small)
     key.sort(axis=1)
-    col, node = key % width, key // width
+    col, node = key & ((1 << shift) - 1), (key >> shift).astype(np.int64)
     first = np.ones(node.shape, dtype=bool)
     first[:, 1:] = node[:, 1:] != node[:, :-1]
     base = np.arange(m)[:, None]
