@@ -106,11 +106,22 @@ class NodeAverage:
         """Sbar_T = (1/3) sum_{n in T} C_n E_n (b, f, 2) [N/m]."""
         return self.node_stress(yarn)[:, self.triangles].mean(axis=2)
 
+    def _pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(keys n * node_count + j of the pairs (node n, node j of a triangle at n), sorted and distinct; the index
+        in them of each of the 9 f (corner, node of its triangle) pairs, triangle-major)."""
+        key = np.repeat(self.corner_node, 3) * self.node_count + np.repeat(self.triangles, 3, axis=0).reshape(-1)
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        first = np.ones(len(key), dtype=bool)
+        first[1:] = key[1:] != key[:-1]
+        inv = np.empty(len(key), dtype=np.int64)
+        inv[order] = np.cumsum(first) - 1
+        return key[first], inv
+
     def patches(self) -> list[np.ndarray]:
         """The nodes of each node's triangles (its energy's support), for sparsity patterns."""
         n = self.node_count
-        pair_j = self.triangles[np.repeat(np.arange(len(self.triangles)), 3)].reshape(-1)  # corner node's triangle
-        key = np.unique(np.repeat(self.corner_node, 3) * n + pair_j)
+        key = self._pairs()[0]
         return np.split(key % n, np.searchsorted(key // n, np.arange(1, n))) if n else []
 
     def stiffness_rows(self, b: np.ndarray) -> np.ndarray:
@@ -122,13 +133,10 @@ class NodeAverage:
         n, f = self.node_count, len(self.triangles)
         # B_n entries: (node n, triangle corner j of a triangle at n) -> w B_T[:, j], duplicates summed by (n, j)
         w = self.corner_weight * self.inv_node_area[self.corner_node]  # (3 f,) (A_T/3)/A_n
-        tri_of = np.repeat(np.arange(f), 3)
-        pair_n = np.repeat(self.corner_node, 3)
-        pair_j = self.triangles[tri_of].reshape(-1)  # the corners j of the triangle of each (T, n)
-        vals = (w[:, None, None, None] * b[tri_of].reshape(3 * f, 2, 3, 3).transpose(0, 2, 1, 3)).reshape(-1, 2, 3)
-        key, inv = np.unique(pair_n * n + pair_j, return_inverse=True)
-        flat = vals.reshape(len(vals), 6)
-        bn = np.stack([np.bincount(inv.reshape(-1), flat[:, c], minlength=len(key)) for c in range(6)], 1)
+        vals = w[:, None, None, None] * np.repeat(b, 3, axis=0).reshape(3 * f, 2, 3, 3).transpose(0, 2, 1, 3)
+        key, inv = self._pairs()
+        flat = vals.reshape(9 * f, 6)
+        bn = np.stack([np.bincount(inv, flat[:, c], minlength=len(key)) for c in range(6)], 1)
         bn = bn.reshape(-1, 2, 3)
         kn, kj = key // n, key % n
         absb = np.abs(bn)  # (pairs, 2 strains, 3 components)
