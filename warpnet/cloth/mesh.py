@@ -1,10 +1,14 @@
-"""Mesh helpers shared by the cloth builders, wind and output: triangulation, areas, lumping, normals."""
+"""Mesh helpers shared by the cloth builders, wind and output: triangulation, areas, lumping, normals; sphere, box
+and disk meshes."""
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import numpy as np
 
-from ..core.checks import face_array
+from ..core.checks import face_array, fits_in_memory, positive, vec3
 
 
 def triangles(faces, node_count: int) -> np.ndarray:
@@ -76,3 +80,36 @@ def box_mesh(center=(0.0, 0.0, 0.0), half_extents=(0.5, 0.5, 0.5)):
     corners = np.array([[x, y, z] for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)], dtype=np.float64)
     quads = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]])
     return c + h * corners, np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+
+
+def disk_mesh(radius: float, spacing: float, held_radius: float = 0.0, center=(0.0, 0.0, 0.0)):
+    """A flat horizontal disk of ``radius`` [m] about ``center`` [m]: (points (n, 3), triangles (f, 3) wound
+    counter-clockwise seen from +z). Its nodes lie on concentric rings, one at ``held_radius`` (when > 0) and one on
+    the rim, the rings spaced by at most ``spacing`` [m] and each ring's nodes by about ``spacing``, neighbouring
+    rings staggered by half a pitch; triangulated by Delaunay (near-equilateral triangles of side ~ ``spacing``)."""
+    from scipy.spatial import Delaunay
+
+    radius, spacing = positive("radius", radius), positive("spacing", spacing)
+    held_radius = positive("held_radius", held_radius, allow_zero=True)
+    if not held_radius < radius:
+        raise ValueError(f"held_radius = {held_radius!r}: must be < radius = {radius!r}")
+    nodes = 3.7 * (radius / spacing) ** 2  # pi r^2 / (sqrt(3)/2 spacing^2), a little over
+    fits_in_memory(f"disk_mesh(spacing = {spacing!r})", 2000 * nodes, "the disk")  # network.BYTES_PER_NODE
+    bounds = [0.0, held_radius, radius] if held_radius > 0.0 else [0.0, radius]
+    radii = np.concatenate(
+        [
+            np.linspace(r0, r1, max(1, math.ceil((r1 - r0) / spacing - 1e-9)) + 1)[1:]
+            for r0, r1 in itertools.pairwise(bounds)
+        ]
+    )
+    rings = [np.zeros((1, 2))]
+    for k, r in enumerate(radii):
+        m = max(6, round(2.0 * math.pi * r / spacing))
+        phi = 2.0 * math.pi * (np.arange(m) + 0.5 * (k % 2)) / m
+        rings.append(r * np.column_stack([np.cos(phi), np.sin(phi)]))
+    p = np.concatenate(rings)
+    tri = Delaunay(p).simplices.astype(np.int64)
+    d1, d2 = p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 0]]
+    cw = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] < 0.0
+    tri[cw] = tri[cw][:, ::-1]
+    return np.column_stack([p, np.zeros(len(p))]) + vec3("center", center), tri

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cloth.material import ClothMaterial
+from ..cloth.mesh import disk_mesh
 from ..cloth.mesh_io import USD_SUFFIXES, from_mesh
 from ..cloth.network import ClothNetwork, grid
 from ..core.checks import substeps_per_frame
@@ -83,6 +84,17 @@ class Scene:
                 )
             except ValueError as exc:
                 raise SceneError(f"{self.source}: [network]: {exc}") from None
+        if net["builder"] == "disk":
+            try:
+                cloth = from_mesh(
+                    disk_mesh(net["radius"], net["spacing"], net["held_radius"], net["origin"]), weld=False
+                )
+            except ValueError as exc:
+                raise SceneError(f"{self.source}: [network]: {exc}") from None
+            r = np.linalg.norm((cloth.positions - net["origin"])[:, :2], axis=1)  # the ring at held_radius held
+            held = r <= net["held_radius"] + 1e-6 * net["spacing"] if net["held_radius"] else np.zeros(len(r), bool)
+            cloth.meta["pinned"] = np.flatnonzero(held)
+            return cloth
         path = self._path(net["mesh"])
         usd = path.suffix.lower() in USD_SUFFIXES
         try:

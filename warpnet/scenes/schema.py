@@ -8,7 +8,8 @@ A scene file (SI units throughout; every table but [network] and [material] is o
                   "yz" | 3x3 rows), shear; or mesh = "file.obj|.ply|.stl|.usd" (relative to the scene file),
                   prim (a USD prim path or a list of them), weld, scale, translate [m]; rotate (a grid:
                   [rx, ry, rz] Euler angles [deg] about x, then y, then z, or {axis = [x, y, z], angle [deg]}),
-                  about the world origin, after origin and orientation
+                  about the world origin, after origin and orientation; or builder = "disk": a horizontal disk
+                  about origin [m], radius [m], spacing (its mesh size) [m], held_radius [m] (nodes within it held)
     [material]    areal_density [kg/m^2], stretch_stiffness [N/m], bending_stiffness [N m], or young_modulus
                   [Pa] + thickness [m] (+ density [kg/m^3] instead of areal_density); poisson; stretch_warp,
                   stretch_weft, shear_stiffness [N/m], bending_warp, bending_weft [N m], stretch_damping,
@@ -109,7 +110,7 @@ def _merge(data: dict, overrides: dict) -> dict:
 
 
 _NETWORK = {
-    "builder": (("grid", "mesh"), None),
+    "builder": (("grid", "mesh", "disk"), None),
     "nx": ("i2", 64),
     "ny": ("i2", 64),
     "size": ("v2+", (1.0, 1.0)),
@@ -122,8 +123,12 @@ _NETWORK = {
     "scale": ("+", 1.0),
     "translate": ("v3", (0.0, 0.0, 0.0)),
     "rotate": ("any", None),
+    "radius": ("+", 0.15),
+    "spacing": ("+", 0.005),
+    "held_radius": ("0+", 0.0),
 }
 _GRID_ONLY, _MESH_ONLY = ("nx", "ny", "size", "origin", "orientation", "shear"), ("prim", "weld", "scale", "translate")
+_DISK_ONLY = ("radius", "spacing", "held_radius")
 _SHEET = {  # the orthotropic sheet's own keys (membrane and plate), by kind
     **dict.fromkeys(("stretch_warp", "stretch_weft"), ("+", None)),
     **dict.fromkeys(("shear_stiffness", "bending_warp", "bending_weft"), ("0+", None)),
@@ -314,9 +319,14 @@ def _usd_mesh(network: dict) -> bool:
 
 def _network(t: _Table) -> dict:
     builder = t["builder"] or ("mesh" if "mesh" in t.data else "grid")
-    bad = next((k for k in (_GRID_ONLY if builder == "mesh" else ("mesh", *_MESH_ONLY)) if k in t.data), None)
+    own = {"grid": (*_GRID_ONLY, "rotate"), "mesh": ("mesh", *_MESH_ONLY, "rotate"), "disk": ("origin", *_DISK_ONLY)}
+    bad = next((k for k in _NETWORK if k in t.data and k not in (*own[builder], "builder")), None)
     if bad:
         raise t.error(bad, f"does not apply to builder = {builder!r}")
+    if builder == "disk":
+        if not t["held_radius"] < t["radius"]:
+            raise t.error("held_radius", f"must be < radius = {t['radius']!r}")
+        return dict(builder="disk", **{k: t[k] for k in ("origin", *_DISK_ONLY)})
     if builder == "mesh":
         if t["mesh"] is None:
             raise t.error("mesh", "expected the path of a mesh file (OBJ, PLY, STL, USD)")
