@@ -201,7 +201,8 @@ class PlateBending(SheetTerm):
         rows = np.concatenate([self._rows(), np.repeat(np.arange(self.count), 3)])
         nodes = np.concatenate([self.stencil_node, self.triangles.reshape(-1)])
         n = int(nodes.max()) + 1 if len(nodes) else 1
-        key = np.unique(rows * n + nodes)  # by triangle, then node: each triangle's union of nodes, sorted
+        key = np.sort(rows * n + nodes)  # by triangle, then node: each triangle's union of nodes, sorted
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
         return np.split(key % n, np.searchsorted(key // n, np.arange(1, self.count))) if self.count else []
 
     def stiffness_rows(self, x: np.ndarray) -> np.ndarray:
