@@ -43,12 +43,74 @@ class PlateArrays:
     damping: float  # beta [s]
 
 
+@wp.func
+def _stencil_heights(
+    values: wp.array(dtype=wp.vec3),
+    node: wp.array(dtype=wp.int32),
+    coef: wp.array(dtype=wp.vec3),
+    first: int,
+    last: int,
+    origin: wp.vec3,
+    n: wp.vec3,
+):
+    """sum_k c_k (n . (values[node_k] - origin)) over a stencil: S for the positions, its rate for the velocities.
+
+    Loops with runtime bounds whose results are used afterwards are functions of their own: Warp's adjoint of a
+    kernel does not replay the loops of the kernel's body (a sum carried through one reads 0 after it), while a
+    function call is replayed whole."""
+    s = wp.vec3(0.0)
+    for k in range(first, last):
+        s += coef[k] * wp.dot(n, values[node[k]] - origin)
+    return s
+
+
+@wp.func
+def _normal_forces(
+    x: wp.array(dtype=wp.vec3),
+    node: wp.array(dtype=wp.int32),
+    coef: wp.array(dtype=wp.vec3),
+    first: int,
+    last: int,
+    x0: wp.vec3,
+    n: wp.vec3,
+    mt: wp.vec3,
+    forces: wp.array(dtype=wp.vec3),
+):
+    """-dE/dx_k = -(mt . c_k) n on the stencil nodes; returns acc = sum_k (mt . c_k) (x_k - x0)."""
+    acc = wp.vec3(0.0)
+    for k in range(first, last):
+        j = node[k]
+        g = wp.dot(mt, coef[k])
+        wp.atomic_sub(forces, j, g * n)
+        acc += g * (x[j] - x0)
+    return acc
+
+
+@wp.func_replay(_normal_forces)
+def _normal_forces_replay(
+    x: wp.array(dtype=wp.vec3),
+    node: wp.array(dtype=wp.int32),
+    coef: wp.array(dtype=wp.vec3),
+    first: int,
+    last: int,
+    x0: wp.vec3,
+    n: wp.vec3,
+    mt: wp.vec3,
+    forces: wp.array(dtype=wp.vec3),
+):
+    """The replay of :func:`_normal_forces` in the adjoint: acc only, the forces not added a second time."""
+    acc = wp.vec3(0.0)
+    for k in range(first, last):
+        acc += wp.dot(mt, coef[k]) * (x[node[k]] - x0)
+    return acc
+
+
 @wp.kernel
 def _plate_forces(term: PlateArrays, s: SheetArgs):
     t = wp.tid()
-    x = s.positions  # the arrays read in the loops, as locals
-    coef = term.stencil_coef
+    x = s.positions
     node = term.stencil_node
+    coef = term.stencil_coef
     tn = term.tri[t]
     x0, e1, e2 = triangle_edges(x, tn)
     nn = wp.cross(e1, e2)
@@ -56,15 +118,11 @@ def _plate_forces(term: PlateArrays, s: SheetArgs):
     n = nn / nl
     first = term.stencil_start[t]
     last = term.stencil_start[t + 1]
-    curv = wp.vec3(0.0)
-    for k in range(first, last):
-        curv += coef[k] * wp.dot(n, x[node[k]] - x0)
+    curv = _stencil_heights(x, node, coef, first, last, x0, n)
     rate = wp.vec3(0.0)
     if term.damping > 0.0:  # the velocities are read only when there is damping
         v = s.velocities
-        v0 = v[tn[0]]
-        for k in range(first, last):
-            rate += coef[k] * wp.dot(n, v[node[k]] - v0)
+        rate = _stencil_heights(v, node, coef, first, last, v[tn[0]], n)
     r = term.rigidity[t]  # (D11, D12, D22, 4 D66)
     m = voigt(r, curv - term.rest_curvature[t])  # moment law, M = C (S - S0)
     s.out[t] = m
@@ -73,20 +131,14 @@ def _plate_forces(term: PlateArrays, s: SheetArgs):
     mt = term.area[t] * m
     if term.damping > 0.0:
         mt += (term.area[t] * term.damping) * voigt(r, rate)
-    forces = s.forces
-    acc = wp.vec3(0.0)
-    for k in range(first, last):
-        j = node[k]
-        g = wp.dot(mt, coef[k])
-        wp.atomic_sub(forces, j, g * n)  # -dE/dx_j along the normal
-        acc += g * (x[j] - x0)
+    acc = _normal_forces(x, node, coef, first, last, x0, n, mt, s.forces)
     # the turn of the normal: -(dn/dx)^T acc on the triangle's own nodes
     u = (acc - wp.dot(n, acc) * n) / nl
     g1 = wp.cross(e2, u)
     g2 = wp.cross(u, e1)
-    wp.atomic_sub(forces, tn[1], g1)
-    wp.atomic_sub(forces, tn[2], g2)
-    wp.atomic_add(forces, tn[0], g1 + g2)
+    wp.atomic_sub(s.forces, tn[1], g1)
+    wp.atomic_sub(s.forces, tn[2], g2)
+    wp.atomic_add(s.forces, tn[0], g1 + g2)
 
 
 class PlateBending(SheetTerm):
