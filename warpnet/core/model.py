@@ -23,7 +23,7 @@ class NodeParams:
 
     mass: wp.array(dtype=float)  # m_i [kg]
     inv_mass: wp.array(dtype=float)  # 1/m_i [1/kg], 0 on pinned and driven nodes
-    forces: wp.array(dtype=wp.vec3)  # constant external forces F^e [N] (a null array if none)
+    forces: wp.array(dtype=wp.vec3)  # constant external forces F^e [N] (empty if none: no null array, for adjoints)
     gravity: wp.vec3  # [m/s^2]
     damping: float  # alpha [1/s]
 
@@ -31,6 +31,7 @@ class NodeParams:
 def node_params(mass: wp.array, inv_mass: wp.array, forces: wp.array | None, gravity, damping: float) -> NodeParams:
     """A :class:`NodeParams` of these arrays and constants."""
     p = NodeParams()
+    forces = wp.zeros(0, dtype=wp.vec3, device=mass.device) if forces is None else forces
     p.mass, p.inv_mass, p.forces, p.gravity, p.damping = mass, inv_mass, forces, wp.vec3(gravity), float(damping)
     return p
 
