@@ -116,8 +116,9 @@ def plate_operator(positions, triangles, directions, fixed=None):
     urow, unode, coef = (np.concatenate([p[k] for p in parts]) for k in range(3))
     has_free = np.bincount(urow, weights=(~fixed[unode]).astype(np.float64), minlength=f) > 0
     kept = np.flatnonzero(has_free)
-    sel = has_free[urow]
-    urow, unode, coef = urow[sel], unode[sel], coef[sel]
+    if len(kept) < f:  # the triangles of held nodes only dropped
+        sel = has_free[urow]
+        urow, unode, coef = urow[sel], unode[sel], coef[sel]
     remap = np.full(f, -1)
     remap[kept] = np.arange(len(kept))
     counts = np.bincount(remap[urow], minlength=len(kept))
