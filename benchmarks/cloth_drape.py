@@ -40,6 +40,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from warpnet.cloth.measure import fold_count, projected_area  # noqa: E402
+
 R_SUPPORT = 0.3  # [m], the sphere of drape.toml
 SHEET = 1.0  # [m], side of the square
 
@@ -59,53 +61,6 @@ def sheet_mesh(kind: str, n: int) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"case {kind!r}: expected 'grid', 'lattice-<degrees>' or 'irregular-<seed>'")
     pts = np.unique(np.round(pts[pts[:, 0] >= -1e-12], 12), axis=0)
     return ref.delaunay(pts)
-
-
-def projected_area(x: np.ndarray, tris: np.ndarray, pixel: float = 1e-3) -> tuple[float, np.ndarray, np.ndarray]:
-    """(area [m^2], boolean image, its lower-left corner) of the union of the triangles projected on z = 0: the
-    pixels whose centre lies in a triangle."""
-    p = x[:, :2]
-    lo = p.min(axis=0) - pixel
-    shape = np.ceil((p.max(axis=0) - lo) / pixel).astype(int) + 2
-    img = np.zeros(shape, dtype=bool)
-    a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
-    bl = np.floor((np.minimum(np.minimum(a, b), c) - lo) / pixel).astype(int)
-    size = np.ceil((np.maximum(np.maximum(a, b), c) - lo) / pixel).astype(int) - bl + 1
-    det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
-    live = np.abs(det) > 1e-18
-    # triangles in groups of similar box size, each group's boxes as one array of pixel offsets
-    side = size.max(axis=1)
-    for s in np.unique(side[live]):
-        ks = np.flatnonzero(live & (side == s))
-        off = np.arange(s)
-        for chunk in np.array_split(ks, max(1, len(ks) * s * s // 4_000_000 + 1)):
-            gx = bl[chunk, 0, None, None] + off[None, :, None]
-            gy = bl[chunk, 1, None, None] + off[None, None, :]
-            qx = lo[0] + (gx + 0.5) * pixel - a[chunk, 0, None, None]
-            qy = lo[1] + (gy + 0.5) * pixel - a[chunk, 1, None, None]
-            d = det[chunk, None, None]
-            u = (qx * (c[chunk, 1] - a[chunk, 1])[:, None, None] - qy * (c[chunk, 0] - a[chunk, 0])[:, None, None]) / d
-            v = (qy * (b[chunk, 0] - a[chunk, 0])[:, None, None] - qx * (b[chunk, 1] - a[chunk, 1])[:, None, None]) / d
-            inside = (u >= 0) & (v >= 0) & (u + v <= 1)
-            img[gx.repeat(s, axis=2)[inside], np.broadcast_to(gy, inside.shape)[inside]] = True
-    return float(img.sum()) * pixel * pixel, img, lo
-
-
-def fold_count(img: np.ndarray, lo: np.ndarray, pixel: float = 1e-3, prominence: float = 0.01) -> int:
-    """Number of lobes of the shadow: peaks of its outer radius r(azimuth) about the sphere's axis (x = y = 0)."""
-    from scipy.signal import find_peaks
-
-    ix, iy = np.nonzero(img)
-    px, py = lo[0] + (ix + 0.5) * pixel, lo[1] + (iy + 0.5) * pixel
-    bins = 720
-    k = ((np.arctan2(py, px) + math.pi) / (2 * math.pi) * bins).astype(int) % bins
-    r = np.zeros(bins)
-    np.maximum.at(r, k, np.hypot(px, py))
-    w = 10  # 5 degrees
-    rs = np.convolve(np.concatenate([r[-w:], r, r[:w]]), np.ones(w) / w, mode="same")[w:-w]
-    ext = np.concatenate([rs, rs, rs])
-    peaks, _ = find_peaks(ext, prominence=prominence)
-    return int(np.count_nonzero((peaks >= bins) & (peaks < 2 * bins)))
 
 
 def drape_scene(

@@ -1,9 +1,11 @@
 """What the drape benchmarks share: frame timing round-robin with a time cap, the drape coefficient (from the
 convex hull of the cloth seen from above) and the count of non-adjacent node pairs closer than a distance.
 
-The drape coefficient is (A - A_s) / (A_0 - A_s): A the area of the convex hull of the cloth's nodes projected on
-the ground, A_0 the flat cloth's area, A_s the sphere's cross-section (1 for a cloth that stays flat, smaller the
-more it folds down).
+The drape coefficient is (A - A_s) / (A_0 - A_s) (warpnet.cloth.measure): A the area of the convex hull of the
+cloth's nodes projected on the ground, A_0 the flat cloth's area, A_s the sphere's cross-section (1 for a cloth
+that stays flat, smaller the more it folds down). The hull bridges the valleys between folds, so it overstates the
+shadow of a folded drape: these benchmarks compare engines on one scene with it; a drape coefficient meant as a
+measurement takes the projected triangles (``warpnet.cloth.measure.projected_area``, benchmarks/cloth_drape.py).
 """
 
 from __future__ import annotations
@@ -13,6 +15,9 @@ import time
 
 import numpy as np
 import warp as wp
+
+from warpnet.cloth.measure import drape_coefficient as _drape_coefficient
+from warpnet.cloth.measure import hull_area  # noqa: F401 (the benchmarks' name)
 
 
 def round_robin(frames_of: list, device, frames: int, cap_s: float = float("inf"), min_frames: int = 4) -> list:
@@ -40,40 +45,10 @@ def steady(times: list) -> list:
     return times[2:] if len(times) > 3 else times[-1:]
 
 
-def _cross(a, b) -> float:
-    return a[0] * b[1] - a[1] * b[0]
-
-
-def hull_area(xy: np.ndarray) -> float:
-    """Area of the convex hull of 2-D points (Andrew's monotone chain)."""
-    pts = np.unique(np.round(xy.astype(np.float64), 9), axis=0)
-    if len(pts) < 3:
-        return 0.0
-
-    def half(points):
-        h = []
-        for p in points:
-            while len(h) >= 2 and _cross(h[-1] - h[-2], p - h[-2]) <= 0:
-                h.pop()
-            h.append(p)
-        return h
-
-    lower, upper = half(pts), half(pts[::-1])
-    hull = np.array(lower[:-1] + upper[:-1])
-    x, y = hull[:, 0], hull[:, 1]
-    return 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-
-
 def drape_coefficient(x: np.ndarray, flat_area: float = 1.0, radius: float = 0.3) -> float:
-    """The drape coefficient of node positions ``x`` (n, 3) [m] over a sphere of ``radius`` [m] (module docstring)."""
-    xy = x[:, :2]
-    order = np.lexsort((xy[:, 1], xy[:, 0]))
-    xy = xy[order]
-    # thin to the extremes of each x bin before the Python hull loop (exact: interior points are never hull points)
-    bins = np.round(xy[:, 0], 4)
-    first = np.r_[True, bins[1:] != bins[:-1]]
-    last = np.r_[bins[1:] != bins[:-1], True]
-    return (hull_area(xy[first | last]) - math.pi * radius**2) / (flat_area - math.pi * radius**2)
+    """The drape coefficient of node positions ``x`` (n, 3) [m] over a sphere of ``radius`` [m], from the convex
+    hull of the nodes (module docstring): :func:`warpnet.cloth.measure.drape_coefficient` without triangles."""
+    return _drape_coefficient(x, flat_area, math.pi * radius**2)
 
 
 @wp.kernel

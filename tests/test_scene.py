@@ -35,7 +35,7 @@ def tiny_run(sc, folder, frames: int):
 
 
 def test_builtin_scenes_are_listed():
-    assert list_scenes() == ["curtain", "drape", "hanging-cloth", "tablecloth"]
+    assert list_scenes() == ["curtain", "cusick", "drape", "hanging-cloth", "tablecloth"]
     with pytest.raises(SceneError, match="no such built-in scene"):
         builtin_scene("nope")
 

@@ -130,6 +130,8 @@ def _scene(name: str, tmp_path, monkeypatch):
     if name == "tablecloth":
         return load_scene(name, {"network.mesh": str(coarse_tablecloth(tmp_path, monkeypatch))})
     sc = load_scene(name)
+    if sc.network["builder"] == "disk":
+        return sc.with_overrides({"network.spacing": 0.05})
     return sc.with_overrides({"network.nx": 4, "network.ny": 4, "integrator.substeps": 40})
 
 
