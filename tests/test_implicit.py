@@ -267,3 +267,34 @@ def test_network_tangent_blocks_are_its_diagonal_blocks():
     network_tangent_blocks(model, state, blocks, 1.0)
     want = np.stack([k[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(model.node_count)])
     assert np.abs(blocks.numpy() - want).max() < 1e-4 * np.abs(want).max()
+
+
+@pytest.mark.parametrize("neighbor_list", [True, False])
+def test_self_contact_tangent_is_the_penalty_stiffness_along_the_pair(neighbor_list, device):
+    """Two free nodes 6 mm apart within h = 1 cm, apart at rest (no exclusion): the product is (k + c / sqrt(w_i +
+    w_j)) n n^T (d_i - d_j) on node i, its diagonal blocks the same matrix; motion across the pair has none (the
+    part -k (h - d)/d (I - n n^T) is left out)."""
+    from warpnet.cloth.self_contact import SelfContact
+
+    rest = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    model = warpnet.Model.from_arrays(rest, np.zeros((0, 2), dtype=int), [0.02, 0.03], 0.0, 0.0, "none", device)
+    contact = SelfContact(model, 0.01, 500.0, damping_ratio=0.5, neighbor_list=neighbor_list, exclude_factor=0.1)
+    n = np.array([0.6, 0.0, 0.8])
+    state = model.state(positions=[[0.0, 0.0, 0.0], list(-0.006 * n)])
+    forces = wp.zeros(2, dtype=wp.vec3, device=device)
+    contact(model, state, forces)  # the force pass finds the pair
+    assert np.linalg.norm(forces.numpy()[0]) == pytest.approx(500.0 * 0.004, rel=1e-4)
+    c = 2 * 0.5 * math.sqrt(500.0 / (1 / 0.02 + 1 / 0.03))
+    k = 2.0 * 500.0 + 3.0 * c  # stiffness 2, damping 3
+    d = np.array([[1.0, 2.0, -1.0], [0.5, 0.0, 0.0]])
+    got = _product(lambda m, s, dd, o: contact.tangent(m, s, dd, o, 2.0, 3.0), model, state, d)
+    want = k * np.outer(n, n) @ (d[0] - d[1])
+    np.testing.assert_allclose(got, [want, -want], rtol=1e-5, atol=1e-9 * k)
+    across = np.cross(n, [0.0, 1.0, 0.0])
+    got = _product(
+        lambda m, s, dd, o: contact.tangent(m, s, dd, o, 2.0, 3.0), model, state, np.stack([across, -across])
+    )
+    assert np.abs(got).max() < 1e-6 * k
+    blocks = wp.zeros(2, dtype=wp.mat33, device=device)
+    contact.tangent_blocks(model, state, blocks, 2.0, 3.0)
+    np.testing.assert_allclose(blocks.numpy(), [k * np.outer(n, n)] * 2, rtol=1e-5, atol=1e-9 * k)

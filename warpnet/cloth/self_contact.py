@@ -113,6 +113,14 @@ def _visit(
                 if w + wj > 0.0:
                     coef += param[2] / wp.sqrt(w + wj)
                 sa = sa + (coef * wp.dot(v - velocities[j], n)) * n
+            elif mode == 3:
+                # the pair's diagonal block (k_s + c_s / sqrt(w_i + w_j)) n n^T: its diagonal in sa, the rest in sb
+                n = d / wp.sqrt(dist_sq)
+                coef = param[1]
+                if w + wj > 0.0:
+                    coef += param[2] / wp.sqrt(w + wj)
+                sa = sa + coef * wp.cw_mul(n, n)
+                sb = sb + coef * wp.vec3(n[0] * n[1], n[0] * n[2], n[1] * n[2])
             else:
                 ax, av = _pair_separation(d, dist_sq, v - velocities[j], w / (w + wj), param[0])
                 sa = sa + ax
@@ -136,10 +144,12 @@ def _pair_pass(
     forces: wp.array(dtype=wp.vec3),
     dx: wp.array(dtype=wp.vec3),
     dv: wp.array(dtype=wp.vec3),
+    blocks: wp.array(dtype=wp.mat33),
 ):
     """mode 0: forces += the repulsion of each node's pairs within reach = h; mode 1: (dx, dv) = each node's share
     of the separation of its pairs closer than reach = the minimum distance (Jacobi average, pinned nodes none);
-    mode 2: forces += the tangent product of the pairs within h (``velocities`` the direction)."""
+    mode 2: forces += the tangent product of the pairs within h (``velocities`` the direction); mode 3: blocks +=
+    the tangent's diagonal blocks."""
     i = wp.tid()
     w = node_inv_mass[i]
     if mode == 1:
@@ -178,7 +188,9 @@ def _pair_pass(
             sa, sb, count = _visit(
                 mode, i, j, 1, search, x, v, w, reach_sq, positions, velocities, node_inv_mass, param, sa, sb, count
             )
-    if mode != 1:
+    if mode == 3:
+        wp.atomic_add(blocks, i, wp.mat33(sa[0], sb[0], sb[1], sb[0], sa[1], sb[2], sb[1], sb[2], sa[2]))
+    elif mode != 1:
         wp.atomic_add(forces, i, sa)
     elif count > 0.0:
         # Jacobi: every node moves at once, so each takes the average of its pair corrections (never overshoots)
@@ -281,6 +293,7 @@ class SelfContact:
         self._exclude_sq = float((self.exclude_factor * self.thickness) ** 2)
         self._dx = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._dv = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._no_blocks = wp.zeros(1, dtype=wp.mat33, device=dev)  # the pair kernel's block output, unused
         self.neighbor_list = None
         """The :class:`~warpnet.cloth.neighbor_list.NeighborList` of the pairs, or None (a grid every substep)."""
         if neighbor_list:
@@ -331,9 +344,9 @@ class SelfContact:
         return self.neighbor_list.search
 
     def _pass(
-        self, model: Model, state: State, mode: int, reach: float, param, forces: wp.array, velocities=None
+        self, model: Model, state: State, mode: int, reach: float, param, forces: wp.array, velocities=None, blocks=None
     ) -> None:
-        if mode == 2:  # the pairs of the last force pass, at the same positions
+        if mode >= 2:  # the pairs of the last force pass, at the same positions
             search = self._grid_search if self.neighbor_list is None else self.neighbor_list.search
         else:
             search = self._search(state.positions)
@@ -349,7 +362,7 @@ class SelfContact:
                 state.positions,
                 state.velocities if velocities is None else velocities,
             ],
-            outputs=[forces, self._dx, self._dv],
+            outputs=[forces, self._dx, self._dv, self._no_blocks if blocks is None else blocks],
             device=model.device,
         )
 
@@ -364,12 +377,21 @@ class SelfContact:
         pass found them: K = k n n^T and C = c n n^T per pair (the implicit step's product; the geometric part
         -k (h - d)/d (I - n n^T), negative, is left out so that the product stays positive semi-definite)."""
         if model.node_count:
-            params = (
-                self.thickness,
-                stiffness * self.stiffness,
-                damping * 2.0 * self.damping_ratio * math.sqrt(self.stiffness),
-            )
+            params = self._tangent_params(stiffness, damping)
             self._pass(model, state, 2, self.thickness, params, out, velocities=direction)
+
+    def tangent_blocks(self, model: Model, state: State, out: wp.array, stiffness: float, damping: float):
+        """out += the 3 x 3 diagonal blocks of :meth:`tangent`'s matrix (mat33 per node; the preconditioner)."""
+        if model.node_count:
+            params = self._tangent_params(stiffness, damping)
+            self._pass(model, state, 3, self.thickness, params, self._dx, blocks=out)
+
+    def _tangent_params(self, stiffness: float, damping: float) -> tuple:
+        return (
+            self.thickness,
+            stiffness * self.stiffness,
+            damping * 2.0 * self.damping_ratio * math.sqrt(self.stiffness),
+        )
 
     def correct(self, model: Model, state_in: State, state_out: State, dt: float) -> None:
         """Post-step: move non-excluded pairs closer than ``min_distance`` apart (by inverse mass) and remove

@@ -199,6 +199,9 @@ class ImplicitSolver(SemiImplicitSolver):
         network_tangent_blocks(model, trial, d, h * h, edges=not self._edges_idle(trial))
         for term in model.terms:
             term.tangent_blocks(model, trial, d, h * h, h)
+        for term in self._tangent_terms:
+            if callable(getattr(term, "tangent_blocks", None)):
+                term.tangent_blocks(model, trial, d, h * h, h)
         wp.launch(_invert_blocks, dim=model.node_count, inputs=[model.node_params, h], outputs=[d], device=model.device)
 
     def _matvec(self, x, y, z, alpha, beta) -> None:
