@@ -133,19 +133,17 @@ class NodeAverage:
         n, f = self.node_count, len(self.triangles)
         # B_n entries: (node n, triangle corner j of a triangle at n) -> w B_T[:, j], duplicates summed by (n, j)
         w = self.corner_weight * self.inv_node_area[self.corner_node]  # (3 f,) (A_T/3)/A_n
-        vals = w[:, None, None, None] * np.repeat(b, 3, axis=0).reshape(3 * f, 2, 3, 3).transpose(0, 2, 1, 3)
+        # (strain a, component, triangle, its corner node n, its node j): w B_T[a, 3 j + component], one row each
+        vals = np.empty((2, 3, f, 3, 3))
+        np.multiply(w.reshape(1, 1, f, 3, 1), b.reshape(f, 2, 3, 3).transpose(1, 3, 0, 2)[:, :, :, None, :], out=vals)
         key, inv = self._pairs()
-        flat = vals.reshape(9 * f, 6)
-        bn = np.stack([np.bincount(inv, flat[:, c], minlength=len(key)) for c in range(6)], 1)
-        bn = bn.reshape(-1, 2, 3)
+        absb = np.abs([np.bincount(inv, row, minlength=len(key)) for row in vals.reshape(6, 9 * f)])  # (6, pairs)
         kn, kj = key // n, key % n
-        absb = np.abs(bn)  # (pairs, 2 strains, 3 components)
-        l1 = np.stack([np.bincount(kn, absb[:, a].sum(axis=1), minlength=n) for a in range(2)], axis=1)  # |B_n,a.|_1
+        l1 = [np.bincount(kn, absb[3 * a : 3 * a + 3].sum(axis=0), minlength=n) for a in range(2)]  # |B_n,a.|_1
         c = np.abs(self.node_law)
-        cm = np.stack([np.stack([c[:, 0], c[:, 1]], 1), np.stack([c[:, 1], c[:, 2]], 1)], 1)  # (n, 2, 2)
-        s = self.node_area[:, None] * np.einsum("nab,nb->na", cm, l1)  # (n, 2)
-        contrib = np.einsum("pac,pa->pc", absb, s[kn])  # (pairs, 3)
-        return np.stack([np.bincount(kj, contrib[:, c], minlength=n) for c in range(3)], axis=1)
+        s = self.node_area * (c[:, 0] * l1[0] + c[:, 1] * l1[1]), self.node_area * (c[:, 1] * l1[0] + c[:, 2] * l1[1])
+        s0, s1 = np.take(s[0], kn), np.take(s[1], kn)
+        return np.stack([np.bincount(kj, absb[k] * s0 + absb[3 + k] * s1, minlength=n) for k in range(3)], axis=1)
 
 
 @wp.struct
