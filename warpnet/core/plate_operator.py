@@ -218,20 +218,17 @@ def _check_manifold(ends, edges, inv) -> None:
 
 
 def _row_union(cand: np.ndarray, descending: bool) -> np.ndarray:
-    """The distinct non-negative entries of each row of ``cand`` (r, c), sorted, padded with -1 at the end."""
-    both = np.sort(cand, axis=1)
-    dup = np.zeros(both.shape, dtype=bool)
-    dup[:, 1:] = both[:, 1:] == both[:, :-1]
-    both[dup] = -1
-    both = -np.sort(-both, axis=1)  # valid first (descending), padding last
+    """The distinct non-negative entries of each row of ``cand`` (r, c), sorted, padded with -1 at the end (int64)."""
+    both = np.sort(cand.astype(np.int32) if cand.size and cand.max() < 2**31 else cand, axis=1)
+    both[:, 1:][both[:, 1:] == both[:, :-1]] = -1  # repeats become padding
+    both.sort(axis=1)  # padding first, then the distinct entries ascending
     width = int((both >= 0).sum(axis=1).max()) if len(both) else 0
-    both = both[:, :width]
-    if not descending:
-        cnt = (both >= 0).sum(axis=1)
-        col = np.arange(width)[None, :]
-        src = np.where(col < cnt[:, None], cnt[:, None] - 1 - col, col)  # reverse the valid part of each row
-        both = np.take_along_axis(both, src, axis=1)
-    return both
+    both = both[:, both.shape[1] - width :]
+    if descending:  # valid first (descending), padding last
+        return both[:, ::-1].astype(np.int64)
+    cnt = (both >= 0).sum(axis=1)
+    src = (np.arange(width)[None, :] + (width - cnt)[:, None]) % max(width, 1)  # each row's valid part first
+    return np.take_along_axis(both, src, axis=1).astype(np.int64)
 
 
 def _edge_stencils(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
