@@ -2,6 +2,8 @@
 substeps, against float64 central differences of the float64 references in tests/diff_reference.py; the fit of a
 material to a drape made with a known one."""
 
+import dataclasses
+
 import diff_reference as dref
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ import warp as wp
 import warpnet
 from warpnet.core.elbow import elbow_moment_forces
 from warpnet.core.tension import edge_tension_forces
-from warpnet.diff import DifferentiableSimulator, enable_gradients
+from warpnet.diff import DifferentiableSimulator, enable_gradients, fit_material
 from warpnet.diff.contact import DifferentiableColliders
 from warpnet.diff.rollout import grad_state, launch_term, nodal_copy
 
@@ -329,3 +331,93 @@ def test_rollout_sliding_on_the_ground_in_the_wind():
     d = rng.standard_normal(x0.shape)
     assert _rel((g.positions * d).sum(), dref.central(lambda y: loss(x=y), x0, d, 1e-7)) < 1e-2
     assert _rel((g.velocities * d).sum(), dref.central(lambda y: loss(v=y), v0, d, 1e-7)) < 1e-2
+
+
+# -- the rollout machinery -------------------------------------------------------------------------------------------
+def test_forward_is_the_fast_path_and_checkpoints_do_not_change_the_gradient():
+    """The differentiable forward pass is the default Simulator's motion bit for bit (CPU), with colliders too;
+    recomputing in segments of 1 or of all frames gives the same gradient."""
+    net, model = _cloth(n=5)
+    shapes = [warpnet.Sphere(center=(0.15, 0.1, -0.27), radius=0.28), warpnet.Plane(offset=-1.0)]
+    colliders = warpnet.Colliders(model, shapes, 0.005, passes=2)
+    fast = warpnet.Simulator(
+        model, dt=1e-3, substeps=10, solver=warpnet.SemiImplicitSolver(model, post_step=[colliders])
+    )
+    fast.run(4)
+    grads = []
+    for checkpoint in (1, 4):
+        sim = DifferentiableSimulator(model, 1e-3, 10, post_step=[colliders], checkpoint=checkpoint)
+        final = sim.run(4)
+        assert np.array_equal(final.positions.numpy(), fast.state.positions.numpy())
+        assert np.array_equal(final.velocities.numpy(), fast.state.velocities.numpy())
+        assert np.array_equal(final.terms["plate"].numpy(), fast.state.terms["plate"].numpy())
+        w = np.random.default_rng(8).standard_normal((model.node_count, 3))
+        grads.append(sim.backward(positions=w))
+    gap = np.linalg.norm(fast.state.positions.numpy() - [0.15, 0.1, -0.27], axis=1) - 0.285
+    assert np.count_nonzero(np.abs(gap) < 1e-5) >= 3  # nodes held on the ball
+    assert np.array_equal(grads[0].positions, grads[1].positions)
+    assert all(np.array_equal(grads[0].params[k], grads[1].params[k]) for k in grads[0].params)
+
+
+def test_bad_input_is_refused_before_anything_runs():
+    net, model = _cloth(n=4)
+    contact = warpnet.SelfContact(model, thickness=0.01)
+    with pytest.raises(ValueError, match=r"force_terms\[0\] = SelfContact: not differentiable"):
+        DifferentiableSimulator(model, 1e-3, force_terms=[contact])
+    with pytest.raises(ValueError, match=r"post_step\[0\] = .*not differentiable"):
+        DifferentiableSimulator(model, 1e-3, post_step=[contact.correct])
+    sim = DifferentiableSimulator(model, 1e-3, 2)
+    with pytest.raises(ValueError, match="call run"):
+        sim.backward(positions=np.zeros((model.node_count, 3)))
+    sim.run(2)
+    with pytest.raises(ValueError, match="frame 3 is not one of the frames run"):
+        sim.backward(seeds={3: (np.zeros((model.node_count, 3)), None)})
+    with pytest.raises(ValueError, match=r"seeds\[2\]: expected a finite \(n, 3\)"):
+        sim.backward(positions=np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="dt = -1"):
+        DifferentiableSimulator(model, -1.0)
+
+
+# -- fitting a material ------------------------------------------------------------------------------------------------
+def _cantilever(bending, n=5, size=0.2):
+    """A sheet clamped along one side (two columns of nodes held) drooping under its weight, damped to rest."""
+    net = warpnet.cloth_grid(n, n, (size, size))
+    mat = warpnet.ClothMaterial(0.2, 50.0, bending, membrane_smoothing=0.0)
+    clamp = np.flatnonzero(net.positions[:, 0] < 1.5 * size / (n - 1))
+    return net, mat, dict(pinned=clamp, gravity=GRAVITY, damping=30.0)
+
+
+def test_fit_recovers_the_bending_stiffness_of_a_drape_made_with_it():
+    """The settled droop of a clamped sheet made by the default Simulator with D = 4e-3 N m; the fit starts at
+    half of it and recovers it within 2 % (in practice to the float32 resolution of the positions)."""
+    net, true, kw = _cantilever(4e-3)
+    dt, substeps, frames = 1.6e-3, 20, 16
+    sim = warpnet.Simulator(net.model(true, "cpu", **kw), dt=dt, substeps=substeps)
+    sim.run(frames)
+    target = sim.state.positions.numpy()
+    assert np.abs(sim.state.velocities.numpy()).max() < 2e-3  # settled
+    assert 0.02 < net.positions[:, 2].max() - target[:, 2].min() < 0.1  # a droop that the bending decides
+    start = dataclasses.replace(true, bending_stiffness=2e-3)
+    res = fit_material(
+        net.model(start, "cpu", **kw), target, ["bending"], material=start, network=net, dt=dt,
+        substeps=substeps, frames=frames, progress=False, checkpoint=4,
+    )  # fmt: skip
+    assert abs(res.material.bending_stiffness / 4e-3 - 1.0) < 0.02, res
+    assert res.loss < 1e-6 * res.initial_loss and res.success and res.evaluations <= 20
+
+
+def test_fit_refuses_what_it_cannot_do():
+    net, mat, kw = _cantilever(4e-3, n=4)
+    model = net.model(mat, "cpu", **kw)
+    common = dict(material=mat, network=net, dt=1e-3, frames=2, progress=False)
+    target = model.initial_positions
+    with pytest.raises(ValueError, match="'poisson' is not a fittable field"):
+        fit_material(model, target, ["poisson"], **common)
+    with pytest.raises(ValueError, match=r"target: expected finite node positions of shape \(16, 3\)"):
+        fit_material(model, target[:3], ["bending"], **common)
+    with pytest.raises(ValueError, match="give material=, network="):
+        fit_material(model, target, ["bending"])
+    with pytest.raises(ValueError, match="bounds: 'shear' is not one of the fitted params"):
+        fit_material(model, target, ["bending"], bounds={"shear": (1.0, 2.0)}, **common)
+    with pytest.raises(ValueError, match=r"exceeds the explicit stability limit .*\(bending_stiffness = 4\)"):
+        fit_material(model, target, ["bending"], bounds={"bending": (1e-3, 4.0)}, **common)
