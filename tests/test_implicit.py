@@ -298,3 +298,15 @@ def test_self_contact_tangent_is_the_penalty_stiffness_along_the_pair(neighbor_l
     blocks = wp.zeros(2, dtype=wp.mat33, device=device)
     contact.tangent_blocks(model, state, blocks, 2.0, 3.0)
     np.testing.assert_allclose(blocks.numpy(), [k * np.outer(n, n)] * 2, rtol=1e-5, atol=1e-9 * k)
+
+
+def test_an_unconverged_solve_warns_once_with_the_fix():
+    net, model = _sheet(0.0, "cpu")
+    model.damping = 0.0
+    solver = ImplicitSolver(model, tol=1e-6, maxiter=1)
+    sim = warpnet.Simulator(model, dt=1 / 60, substeps=2, solver=solver)
+    sim.state = model.state(velocities=np.random.default_rng(0).normal(size=(model.node_count, 3)))
+    sim._other = sim.state.clone()
+    with pytest.warns(RuntimeWarning, match=r"stopped at maxiter = 1 .*raise maxiter"):
+        sim.run(2)
+    assert solver.cg_stats()["unconverged"] > 0

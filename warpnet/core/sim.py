@@ -90,6 +90,9 @@ class Simulator:
             self._substeps()
         if self._backup is not None:
             self._check(self.frame)
+            report = getattr(self.solver, "frame_report", None)  # a solver's own checks (an implicit step's solves)
+            if report is not None:
+                report(self.frame)
         self.frame += 1
         self.time += self.frame_dt
 

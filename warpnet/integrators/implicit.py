@@ -25,6 +25,7 @@ point whatever the CG tolerance, since there the residual is zero. docs/integrat
 from __future__ import annotations
 
 import functools
+import warnings
 
 import warp as wp
 import warp.optim.linear as wla
@@ -59,7 +60,9 @@ class ImplicitSolver(SemiImplicitSolver):
         post_step: :class:`~warpnet.PostStepTerm` objects (colliders), run after the step.
         newton_iterations: Newton steps per step (1: linearly implicit).
         tol: relative residual of each CG solve.
-        maxiter: most CG iterations per solve.
+        maxiter: most CG iterations per solve; the iterations a solve needs grow with the step over the mesh
+            size (about 20 on a 32 x 32 drape at 5 steps a frame, 180 at 256 x 256: docs/integrators.md). A solve
+            that stops there warns once (:meth:`frame_report`).
     """
 
     def __init__(
@@ -71,7 +74,7 @@ class ImplicitSolver(SemiImplicitSolver):
         scheme: str = "euler",
         newton_iterations: int = 1,
         tol: float = 1e-3,
-        maxiter: int = 200,
+        maxiter: int = 1000,
     ):
         super().__init__(model, force_terms=force_terms, post_step=post_step, accumulate="scatter")
         self._reset_forces = False  # the force buffer is filled afresh at every iterate
@@ -104,6 +107,7 @@ class ImplicitSolver(SemiImplicitSolver):
             self._prev_x = self._prev_v = self._last_x = self._last_v = self._velocity  # not read
         self._dt = 0.0
         self._stats = wp.zeros(4, dtype=int, device=dev)
+        self._reported, self._warned = 0, False
         self._tangent_terms = [t for t in self.force_terms if callable(getattr(t, "tangent", None))]
         op = wla.LinearOperator((n, n), wp.vec3, dev, self._matvec)
         pre = wla.LinearOperator((n, n), wp.vec3, dev, self._precondition)
@@ -128,6 +132,21 @@ class ImplicitSolver(SemiImplicitSolver):
             "iterations_max": int(s[2]),
             "unconverged": int(s[3]),
         }
+
+    def frame_report(self, frame: int) -> None:
+        """Called by :class:`~warpnet.Simulator` after each frame (with ``check_finite``): one warning per solver the
+        first time solves stop at ``maxiter`` above the tolerance, since their velocities are then not converged."""
+        s = self._stats.numpy()
+        if s[3] > self._reported and not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"frame {frame}: {int(s[3] - self._reported)} implicit-step CG solves stopped at maxiter = "
+                f"{self.maxiter} above tol = {self.tol:g} ({int(s[3])} of {int(s[0])} so far): their velocities are "
+                "not converged; raise maxiter ([integrator] maxiter) or take more steps per frame",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        self._reported = int(s[3])
 
     # -- the step ------------------------------------------------------------------------------------------------
     def advance(self, state_in: State, state_out: State, dt: float) -> None:

@@ -33,7 +33,7 @@ A scene file (SI units throughout; every table but [network] and [material] is o
                   docs/integrators.md), substeps per frame or dt [s] (dt = 1 / (fps substeps) exactly) or
                   dt = "auto" (explicit: safety x the explicit limit, safety = 0.5 by default; implicit: at most
                   1/150 s), damping [1/s], device; implicit only: scheme ("euler" | "bdf2"), newton_iterations (1),
-                  tol (CG, 1e-2), maxiter (200)
+                  tol (CG, 1e-2), maxiter (1000)
     [run]         duration [s], fps [1/s]
     [output]      usd (file name in the output folder), mesh, edges, points, color_by ("auto": "stress" for a
                   sheet cloth, "tension" otherwise | "tension" | "stress" | "moment" | "speed" | "none"),
@@ -171,7 +171,7 @@ _INTEGRATOR = {
     "scheme": (("euler", "bdf2"), "euler"),
     "newton_iterations": ("i1", 1),
     "tol": ("+", 1e-2),
-    "maxiter": ("i1", 200),
+    "maxiter": ("i1", 1000),
     "dt": ("any", None),
     "substeps": ("i1", None),
     "safety": ("+", 0.5),
