@@ -36,10 +36,10 @@ def _g(a):
     return a.grad.numpy().astype(np.float64)
 
 
-def _cloth(n=6, size=0.3, smoothing="auto", **kw):
+def _cloth(n=6, size=0.3, smoothing="auto", device="cpu", **kw):
     net = warpnet.cloth_grid(n, n, (size, size))
     mat = warpnet.ClothMaterial(0.2, 200.0, 1e-4, shear_stiffness=5.0, membrane_smoothing=smoothing, **kw)
-    return net, net.model(mat, "cpu", pinned=net.boundary("top"), gravity=GRAVITY, damping=1.0)
+    return net, net.model(mat, device, pinned=net.boundary("top"), gravity=GRAVITY, damping=1.0)
 
 
 def _term(model, name):
@@ -47,20 +47,19 @@ def _term(model, name):
 
 
 def _state(model, x, v):
-    s = grad_state(model.state(positions=x, velocities=v))
-    return s
+    return grad_state(model.state(positions=x, velocities=v))
 
 
 # -- one launch ------------------------------------------------------------------------------------------------------
-def test_plate_launch_adjoint_matches_float64_differences():
-    net, model = _cloth(bending_damping=2e-3)
+def test_plate_launch_adjoint_matches_float64_differences(device):
+    net, model = _cloth(bending_damping=2e-3, device=device)
     params = enable_gradients(model)
     plate = _term(model, "plate")
     rng = np.random.default_rng(0)
     x = net.positions + 0.02 * rng.standard_normal(net.positions.shape)
     v = rng.standard_normal(x.shape)
     st = _state(model, x, v)
-    forces = wp.zeros(model.node_count, dtype=wp.vec3, requires_grad=True)
+    forces = wp.zeros(model.node_count, dtype=wp.vec3, device=model.device, requires_grad=True)
     w, q = rng.standard_normal(x.shape), rng.standard_normal((plate.count, 3))
     _backward(lambda: plate.launch(model, st, forces, st.terms["plate"]), {forces: w, st.terms["plate"]: q})
     voigt, rest = plate.voigt.copy(), plate.rest_curvature.copy()
@@ -84,15 +83,15 @@ def test_plate_launch_adjoint_matches_float64_differences():
 
 
 @pytest.mark.parametrize("smoothing, damping", [(0.0, 1e-3), ("auto", 0.0)])
-def test_membrane_launch_adjoint_matches_float64_differences(smoothing, damping):
-    net, model = _cloth(smoothing=smoothing, stretch_damping=damping)
+def test_membrane_launch_adjoint_matches_float64_differences(smoothing, damping, device):
+    net, model = _cloth(smoothing=smoothing, stretch_damping=damping, device=device)
     params = enable_gradients(model)
     mem = _term(model, "membrane")
     rng = np.random.default_rng(1)
     x = net.positions + 0.01 * rng.standard_normal(net.positions.shape)
     v = rng.standard_normal(x.shape)
     st = _state(model, x, v)
-    forces = wp.zeros(model.node_count, dtype=wp.vec3, requires_grad=True)
+    forces = wp.zeros(model.node_count, dtype=wp.vec3, device=model.device, requires_grad=True)
     w, q = rng.standard_normal(x.shape), rng.standard_normal((mem.count, 3))
     nodal = None if mem.nodes is None else nodal_copy(mem)
     _backward(lambda: launch_term(mem, model, st, forces, nodal), {forces: w, st.terms["membrane"]: q})
@@ -117,16 +116,16 @@ def test_membrane_launch_adjoint_matches_float64_differences(smoothing, damping)
         assert _rel(got, dref.central(lambda c: loss(node_law=c), node_law, dn, 1e-3)) < 1e-4
 
 
-def test_edge_and_elbow_launch_adjoints_match_float64_differences():
+def test_edge_and_elbow_launch_adjoints_match_float64_differences(device):
     rng = np.random.default_rng(2)
     x0, e = ref.random_network(rng, n=10, extra_edges=8)
-    model = warpnet.Model(x0, e, 1.0, rng.uniform(10, 100, len(e)), 1.0, "all", "cpu")
-    model = warpnet.Model(x0, e, 1.0, model.edge_stiffness_np, rng.uniform(0.5, 2.0, model.elbow_count), "all", "cpu")
+    model = warpnet.Model(x0, e, 1.0, rng.uniform(10, 100, len(e)), 1.0, "all", device)
+    model = warpnet.Model(x0, e, 1.0, model.edge_stiffness_np, rng.uniform(0.5, 2.0, model.elbow_count), "all", device)
     params = enable_gradients(model)
     net = ref.Network(model.edges, model.elbows, model.node_count)
     x = x0 + 0.05 * rng.standard_normal(x0.shape)
     st = _state(model, x, np.zeros_like(x))
-    forces = wp.zeros(model.node_count, dtype=wp.vec3, requires_grad=True)
+    forces = wp.zeros(model.node_count, dtype=wp.vec3, device=model.device, requires_grad=True)
 
     def launch():
         edge_tension_forces(model, st, forces)
@@ -154,14 +153,14 @@ def test_edge_and_elbow_launch_adjoints_match_float64_differences():
     assert _rel((_g(params["elbow_rest_bend"]) * dp).sum(), dref.central(lambda p: loss(phi0=p), phi0, dp, 1e-6)) < 1e-4
 
 
-def test_wind_adjoint_matches_float64_differences():
-    net, model = _cloth()
+def test_wind_adjoint_matches_float64_differences(device):
+    net, model = _cloth(device=device)
     wind = warpnet.WindDrag(model, model.faces, (2.0, 1.0, 0.5), drag_coefficient=1.2, friction_coefficient=0.1)
     rng = np.random.default_rng(3)
     x = net.positions + 0.02 * rng.standard_normal(net.positions.shape)
     v = rng.standard_normal(x.shape)
     st = _state(model, x, v)
-    forces = wp.zeros(model.node_count, dtype=wp.vec3, requires_grad=True)
+    forces = wp.zeros(model.node_count, dtype=wp.vec3, device=model.device, requires_grad=True)
     w = rng.standard_normal(x.shape)
     _backward(lambda: wind(model, st, forces), {forces: w})
     faces = wind.faces.numpy()
@@ -175,7 +174,7 @@ def test_wind_adjoint_matches_float64_differences():
     assert _rel((_g(st.velocities) * d).sum(), dref.central(lambda y: loss(v=y), v, d, 1e-6)) < 1e-4
 
 
-def test_collider_adjoint_matches_float64_differences_away_from_contact_events():
+def test_collider_adjoint_matches_float64_differences_away_from_contact_events(device):
     """Nodes inside a sphere and below a plane, sliding and sticking, and nodes clear of both: every one at least
     1 mm from touching or leaving and from the stick-slip threshold, where the law is smooth."""
     net, model = _cloth(n=4)
@@ -218,10 +217,10 @@ def _sheet_forces(model):
     return lambda x, v: sum(t.forces_np(x) for t in model.terms)
 
 
-def test_cloth_rollout_adjoint_matches_float64_differences():
+def test_cloth_rollout_adjoint_matches_float64_differences(device):
     """A 6 x 6 cloth (node-smoothed membrane, plate, damping 1/s), pinned along its top, 120 substeps in three
     recomputed segments: dL/dX0, dL/dV0 and every material array within 1 % of a float64 rollout's differences."""
-    net, model = _cloth()
+    net, model = _cloth(device=device)
     dt, substeps, frames = 1e-3, 20, 6
     sim = DifferentiableSimulator(model, dt, substeps, checkpoint=2)
     rng = np.random.default_rng(5)
@@ -262,12 +261,12 @@ def test_cloth_rollout_adjoint_matches_float64_differences():
     assert _rel((g.params["node_inv_mass"] * dp).sum(), dref.central(lambda m: loss(inv_mass=m), im, dp, 1e-6)) < 1e-2
 
 
-def test_network_rollout_adjoint_with_a_loss_on_two_frames():
+def test_network_rollout_adjoint_with_a_loss_on_two_frames(device):
     """A 5-node elbow chain pinned at one end, swinging under gravity for 150 substeps: a loss on frames 2 and 5;
     dL/dX0, dK, dJ within 1 % of a float64 rollout of eqs. (15)-(22), (42)-(45)."""
     x0 = np.column_stack([np.linspace(0.0, 0.4, 5), np.zeros(5), 0.02 * np.sin(np.arange(5.0))])
     edges = np.column_stack([np.arange(4), np.arange(1, 5)])
-    model = warpnet.Model(x0, edges, 0.01, 200.0, 0.05, "all", "cpu", pinned=[0], gravity=GRAVITY, damping=0.5)
+    model = warpnet.Model(x0, edges, 0.01, 200.0, 0.05, "all", device, pinned=[0], gravity=GRAVITY, damping=0.5)
     net = ref.Network(model.edges, model.elbows, model.node_count)
     dt, substeps, frames = 5e-4, 30, 5
     sim = DifferentiableSimulator(model, dt, substeps, checkpoint=2)
@@ -291,12 +290,12 @@ def test_network_rollout_adjoint_with_a_loss_on_two_frames():
     assert _rel((g.params["elbow_stiffness"] * dj).sum(), dref.central(lambda p: loss(j=p), j, dj, 1e-6)) < 1e-2
 
 
-def test_rollout_sliding_on_the_ground_in_the_wind():
+def test_rollout_sliding_on_the_ground_in_the_wind(device):
     """A 4 x 4 cloth lying in contact with the ground, sliding at 1 m/s against friction in a wind, 100 substeps:
     in contact and slipping all along (no contact event), dL/dX0 and dL/dV0 within 1 % of a float64 rollout."""
     net = warpnet.cloth_grid(4, 4, (0.2, 0.2))
     mat = warpnet.ClothMaterial(0.2, 200.0, 1e-4, shear_stiffness=5.0, membrane_smoothing=0.0)
-    model = net.model(mat, "cpu", gravity=GRAVITY, damping=0.5)
+    model = net.model(mat, device, gravity=GRAVITY, damping=0.5)
     h, dt, steps = 0.005, 1e-3, 100
     shapes = [warpnet.Plane(offset=0.0, friction=0.3), warpnet.Sphere(center=(5.0, 0.0, 0.0), radius=1.0)]  # far
     wind = warpnet.WindDrag(model, model.faces, (3.0, 0.0, 1.0), drag_coefficient=1.2)
