@@ -12,16 +12,26 @@
 * The mesh edges stay in the model for output and contact, with K = 0; there are no elbows.
 * **Material frame**: ``material.warp_direction`` when given; else the u axis of the network's UVs
   (``net.uvs``, (n, 2)) where a triangle's UVs are not degenerate; else the grid's first axis; else x. Each is
-  projected on the triangle's plane (E1 = warp, E2 = n x E1 = weft).
+  projected on the triangle's plane (E1 = warp, E2 = n x E1 = weft). The weft is perpendicular to the warp: a UV
+  layout whose v axis is sheared off the perpendicular by more than ``UV_SHEAR_WARN`` degrees gets a warning.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
 from ..core.membrane import Membrane
 from ..core.plate import PlateBending
 from .mesh import triangles as split_triangles
+
+UV_SHEAR_WARN = 5.0
+"""Largest shear [deg] of a triangle's UV frame (90 degrees minus the angle between dX/du and dX/dv) taken without
+a warning. The material frame keeps the weft perpendicular to the warp (E2 = n x E1); a woven fabric whose yarns
+cross at 90 - gamma degrees is then modelled with orthogonal yarns. For a fabric much softer in shear than in stretch
+the error along the true weft is large even at small gamma: the stiffness a direction gamma off a yarn feels is
+1 / (cos^4/E1 + sin^4/E2 + (1/G - 2 nu/E1) sin^2 cos^2), 0.89 E at 2 degrees and 0.58 E at 5 for G = E / 100."""
 
 
 def warp_directions(net, material) -> np.ndarray:
@@ -45,11 +55,27 @@ def warp_directions(net, material) -> np.ndarray:
         # [d1 d2] = [dX/du dX/dv] [[du1_u, du2_u], [du1_v, du2_v]]  ->  dX/du = (d1 du2_v - d2 du1_v) / det
         dxdu = (d1 * du2[:, 1:2] - d2 * du1[:, 1:2]) / np.where(ok, det, 1.0)[:, None]
         out[ok] = dxdu[ok]
+        _warn_sheared(dxdu[ok], (d2 * du1[:, 0:1] - d1 * du2[:, 0:1])[ok])  # dX/dv (times det: its direction)
     # a fallback direction normal to a triangle (a vertical sheet and the x axis...): use the triangle's first edge
     tang = out - np.einsum("ij,ij->i", out, nrm)[:, None] * nrm
     bad = np.linalg.norm(tang, axis=1) < 1e-6 * np.linalg.norm(out, axis=1)
     out[bad] = x[tri[bad, 1]] - x[tri[bad, 0]]
     return out
+
+
+def _warn_sheared(dxdu: np.ndarray, dxdv: np.ndarray) -> None:
+    """A warning when the UV frame (dX/du, dX/dv) of some triangles is sheared past ``UV_SHEAR_WARN`` degrees."""
+    cos = np.abs(np.einsum("ij,ij->i", dxdu, dxdv)) / (np.linalg.norm(dxdu, axis=1) * np.linalg.norm(dxdv, axis=1))
+    shear = np.degrees(np.arcsin(np.clip(cos, 0.0, 1.0)))  # 90 degrees minus the angle between the UV axes
+    bad = shear > UV_SHEAR_WARN
+    if bad.any():
+        warnings.warn(
+            f"UVs: the weft is taken perpendicular to the warp (dX/du), but dX/dv is sheared {shear.max():.1f} "
+            f"degrees off it on {int(bad.sum())} of {len(shear)} triangles (more than {UV_SHEAR_WARN:g}): "
+            "non-orthogonal yarns are not modelled, and a fabric soft in shear is softer along its UV weft lines "
+            "than asked",
+            stacklevel=6,  # the caller of ClothNetwork.model
+        )
 
 
 def shell_terms(net, material, fixed=None) -> list:
