@@ -262,11 +262,14 @@ def test_cloth_rollout_adjoint_matches_float64_differences(device):
 
 
 def test_network_rollout_adjoint_with_a_loss_on_two_frames(device):
-    """A 5-node elbow chain pinned at one end, swinging under gravity for 150 substeps: a loss on frames 2 and 5;
-    dL/dX0, dK, dJ within 1 % of a float64 rollout of eqs. (15)-(22), (42)-(45)."""
+    """A 5-node elbow chain pinned at one end, swinging under gravity and a side load for 150 substeps: a loss on
+    frames 2 and 5; dL/dX0, dK, dJ and dF^e within 1 % of a float64 rollout of eqs. (15)-(22), (42)-(45)."""
     x0 = np.column_stack([np.linspace(0.0, 0.4, 5), np.zeros(5), 0.02 * np.sin(np.arange(5.0))])
     edges = np.column_stack([np.arange(4), np.arange(1, 5)])
-    model = warpnet.Model(x0, edges, 0.01, 200.0, 0.05, "all", device, pinned=[0], gravity=GRAVITY, damping=0.5)
+    fe = np.tile([0.0, 0.02, 0.0], (5, 1))  # a constant side load
+    model = warpnet.Model(
+        x0, edges, 0.01, 200.0, 0.05, "all", device, pinned=[0], gravity=GRAVITY, damping=0.5, node_forces=fe
+    )
     net = ref.Network(model.edges, model.elbows, model.node_count)
     dt, substeps, frames = 5e-4, 30, 5
     sim = DifferentiableSimulator(model, dt, substeps, checkpoint=2)
@@ -277,8 +280,8 @@ def test_network_rollout_adjoint_with_a_loss_on_two_frames(device):
     k, l0 = model.edge_stiffness_np, model.edge_rest_length_np
     j, phi0 = model.elbow_stiffness_np, model.elbow_rest_bend_np
 
-    def loss(x=x0, k=k, j=j):
-        forces = lambda y, v: dref.network_forces(model, net, y, k, l0, j, phi0)  # noqa: E731
+    def loss(x=x0, k=k, j=j, fe=fe):
+        forces = lambda y, v: dref.network_forces(model, net, y, k, l0, j, phi0) + fe  # noqa: E731
         x2, v2 = dref.rollout(model, x, np.zeros_like(x), 2 * substeps, dt, forces=forces)
         x5, _ = dref.rollout(model, x2, v2, 3 * substeps, dt, forces=forces)
         return float((w2 * x2).sum() + (w5 * x5).sum())
@@ -288,6 +291,8 @@ def test_network_rollout_adjoint_with_a_loss_on_two_frames(device):
     dk, dj = rng.standard_normal(k.shape) * k, rng.standard_normal(j.shape) * j
     assert _rel((g.params["edge_stiffness"] * dk).sum(), dref.central(lambda p: loss(k=p), k, dk, 1e-6)) < 1e-2
     assert _rel((g.params["elbow_stiffness"] * dj).sum(), dref.central(lambda p: loss(j=p), j, dj, 1e-6)) < 1e-2
+    df = rng.standard_normal(fe.shape) * 0.02
+    assert _rel((g.params["node_forces"] * df).sum(), dref.central(lambda p: loss(fe=p), fe, df, 1e-6)) < 1e-2
 
 
 def test_rollout_sliding_on_the_ground_in_the_wind(device):

@@ -87,18 +87,15 @@ class DifferentiableColliders:
     def __init__(self, colliders, model):
         self.source = colliders
         structs = [_shape_struct(s) for s in colliders.shapes]
+        if not structs:
+            raise ValueError("DifferentiableColliders: the Colliders have no shape")
         self.count = len(structs)
-        self._shapes = wp.array(structs, dtype=_Shape, device=model.device) if structs else None
+        self._shapes = wp.array(structs, dtype=_Shape, device=model.device)
         self._nodes = node_contact(model, colliders.thickness, colliders.passes)
-        self._kernel = _collide_kernel(self.count, colliders.passes) if structs else None
+        self._kernel = _collide_kernel(self.count, colliders.passes)
 
     def __call__(self, model, state_in, state_out, dt: float) -> None:
         """``state_out`` <- ``state_in`` with every free node projected out of the shapes at ``state_in``'s time."""
-        if self._kernel is None:
-            state_out.positions.assign(state_in.positions)
-            state_out.velocities.assign(state_in.velocities)
-            state_out.time.assign(state_in.time)
-            return
         wp.launch(
             self._kernel,
             dim=model.node_count,

@@ -166,6 +166,8 @@ def fit_material(
         max_evaluations: most rollouts; tol: stop once an iteration lowers the loss by less than this fraction of
             its starting value.
         progress: a tqdm bar of the evaluations.
+
+    The model is left with the fitted material's arrays.
     """
     names = _field_names(params)
     model, network, material, dt, substeps, frames, force_terms, post_step = _setup(
@@ -298,12 +300,16 @@ def _chain(model, network, material, name: str, value: float, grads: dict) -> fl
 
 def _check_stability(model, network, with_values, names, lo, hi, dt: float) -> None:
     """dt within the explicit limit at the stiffest corner of the bounds (stiffnesses high, density low): the
-    Gershgorin bound, and where dt exceeds it the exact limit (networks up to 10^4 nodes, as scenes do)."""
+    Gershgorin bound, and where dt exceeds it the exact limit (networks up to 10^4 nodes, as scenes do). The model
+    is left with the bounds' geometric middle."""
     corner = np.where([k == "areal_density" for k in names], lo, hi)
     assign_arrays(model, material_arrays(model, network, with_values(corner)))
-    limit = critical_time_step(model)
-    if dt > limit and model.node_count <= 10_000:
-        limit = critical_time_step(model, exact=True)
+    try:
+        limit = critical_time_step(model)
+        if dt > limit and model.node_count <= 10_000:
+            limit = critical_time_step(model, exact=True)
+    finally:
+        assign_arrays(model, material_arrays(model, network, with_values(np.sqrt(lo * hi))))
     if dt > limit:
         what = ", ".join(f"{k} = {v:.4g}" for k, v in zip(names, corner, strict=True))
         raise ValueError(

@@ -265,9 +265,9 @@ class DifferentiableSimulator:
         carried = (None, None)  # dL/d(X, V) at the end of the segment, from the segments after it
         for (first, length), start in reversed(list(zip(self._plan(self.frames), self._checkpoints, strict=True))):
             seg = self._segment(length * self.substeps)
-            seg.zero_grads()
             tape = wp.Tape()
             self._run_segment(seg, start, length, tape)
+            seg.zero_grads()  # after the recompute: a recorded wp.copy also copies the source's gradient forward
             for f in range(1, length + 1):
                 sx, sv = seeds.get(first + f, (None, None))
                 if f == length:
