@@ -123,8 +123,9 @@ class DifferentiableSimulator:
         force_terms: force terms (:class:`~warpnet.WindDrag`).
         post_step: post-step terms (:class:`~warpnet.Colliders`).
         state: the initial state (default ``model.state()``).
-        checkpoint: frames per recomputed segment (memory: one segment's states, about 20 floats a node and 14 a
-            sheet triangle per substep, twice with their gradients).
+        checkpoint: frames per recomputed segment. Memory holds one segment: per substep about 13 floats a node
+            (X, V, F, node sums; 6 more per collider), one an edge and an elbow, 3 a triangle per sheet term, twice
+            with their gradients (0.9 MB a substep for a 64 x 64 sheet).
 
     ``run(frames)`` advances from the initial state; ``backward(positions=dL/dX, velocities=dL/dV)`` then returns
     the :class:`Gradients` of a loss on the last frame (``seeds`` for a loss on earlier frames too).
