@@ -235,12 +235,17 @@ def spin_up_settings(
             f"duration = {duration:g} s: {n:.4g} samples of sample_dt = {sample_dt:g} s; a run takes 1 "
             f"to {MAX_FRAMES:,}"
         )
+    if dt is not None:
+        dt = positive("dt", dt)
+        if dt > sample_dt * (1 + 1e-9):  # a step longer than a sample would be cut silently to the sample
+            raise ValueError(f"dt = {dt:g} s is longer than the sampling interval sample_dt = {sample_dt:g} s of Y(t)")
+        substeps_per_frame(sample_dt, dt, "spin-up", chosen=True)
     return _Run(
         network=network,
         constants=constants,
         segments=segments,
         integrator=integrator,
-        dt=None if dt is None else positive("dt", dt),
+        dt=dt,
         frames=round(duration / sample_dt),
         sample_dt=sample_dt,
         spin=SpinUp(omega, ramp),
@@ -302,7 +307,7 @@ def _run(r: _Run, folder) -> SpinUpResult:
     dt = r.dt or (PAPER_TAU if solver is not None else None)
     if dt is None:  # the exact limit needs a dense eigenproblem: the Gershgorin bound beyond 1000 nodes
         dt = 0.5 * critical_time_step(model, exact=model.node_count <= 1000)
-    substeps = substeps_per_frame(r.sample_dt, dt, "spin-up")
+    substeps = substeps_per_frame(r.sample_dt, dt, "spin-up", chosen=r.dt is not None)
     sim = Simulator(model, dt=r.sample_dt / substeps, substeps=substeps, solver=solver)
 
     exporter = None
@@ -320,10 +325,18 @@ def _run(r: _Run, folder) -> SpinUpResult:
         )
     ys = np.zeros(r.frames + 1)
 
+    reach = float(np.max(np.linalg.norm(net.positions - net.positions[net.clamp].mean(axis=0), axis=1)))
+
     def record(s: Simulator) -> None:
         x = s.state.positions.numpy()[net.tip]
         th = spin(s.time)[0]
         ys[s.frame] = -np.sin(th) * x[0] + np.cos(th) * x[1]
+        if not abs(ys[s.frame]) <= 2.0 * reach:  # the tip of a beam clamped at its root stays within its length
+            raise ValueError(
+                f"t = {s.time:.4g} s: the tip's deflection Y = {ys[s.frame]:.4g} m is beyond the beam's reach "
+                f"({reach:.3g} m): the {r.integrator} step dt = {s.dt:.4g} s does not resolve the motion; use a "
+                "smaller --dt"
+            )
         if exporter is not None:
             exporter.write_state(model, s.state, time=s.time)
 

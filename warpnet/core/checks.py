@@ -94,14 +94,19 @@ def fits_in_memory(name: str, nbytes: float, what: str = "") -> None:
         )
 
 
-def substeps_per_frame(frame_dt: float, dt: float, what: str = "") -> int:
-    """ceil(frame_dt / dt) substeps per frame, or ``ValueError`` when there are too many to ever finish."""
+def substeps_per_frame(frame_dt: float, dt: float, what: str = "", *, chosen: bool = False) -> int:
+    """ceil(frame_dt / dt) substeps per frame, or ``ValueError`` when there are too many to ever finish. ``chosen``:
+    the user gave dt (the error then says so; otherwise dt came from the network's stability limit)."""
     n = frame_dt / dt if dt > 0 else math.inf
     if not n <= MAX_SUBSTEPS_PER_FRAME:
+        why = (
+            f"choose dt >= {frame_dt / MAX_SUBSTEPS_PER_FRAME:.3g} s"
+            if chosen
+            else "the network is too stiff or too light for an explicit step; check the masses and stiffnesses"
+        )
         raise ValueError(
             f"{what + ': ' if what else ''}dt = {dt:.4g} s needs {n:.3g} substeps per frame of "
-            f"{frame_dt:.4g} s (at most {MAX_SUBSTEPS_PER_FRAME:,} can finish): the network is too stiff "
-            "or too light for an explicit step; check the masses and stiffnesses"
+            f"{frame_dt:.4g} s (at most {MAX_SUBSTEPS_PER_FRAME:,} can finish): {why}"
         )
     return max(1, math.ceil(n - 1e-9))
 

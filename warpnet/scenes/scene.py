@@ -280,7 +280,7 @@ class Scene:
             substeps = it["substeps"]
         else:
             try:
-                substeps = substeps_per_frame(frame_dt, it["dt"], f"{self.source}: [integrator].dt")
+                substeps = substeps_per_frame(frame_dt, it["dt"], f"{self.source}: [integrator].dt", chosen=True)
             except ValueError as exc:
                 raise SceneError(str(exc)) from None
         return frame_dt / substeps, substeps
@@ -300,7 +300,7 @@ class Scene:
             substeps = it["substeps"]
         else:
             try:
-                substeps = substeps_per_frame(frame_dt, it["dt"], f"{self.source}: [integrator].dt")
+                substeps = substeps_per_frame(frame_dt, it["dt"], f"{self.source}: [integrator].dt", chosen=True)
             except ValueError as exc:
                 raise SceneError(str(exc)) from None
         dt = frame_dt / substeps
