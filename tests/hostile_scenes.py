@@ -211,7 +211,14 @@ def _cli_debug(tmp):
 
 add(G, "scene is a folder", _cli_scene_folder, Cli(r"scene 'folder' is a folder"))
 add(G, "--out is a file", _cli_out_is_file, Cli(r"output folder afile is a file"))
-add(G, "blow-up (--dt above the limit)", _cli_blowup, Cli(r"^warpnet: error: substep \d+, node \d+: .*smaller --dt"))
+add(
+    G,
+    "blow-up (--dt above the limit)",
+    _cli_blowup,
+    Cli(
+        r"^warpnet: error: (substep \d+, node \d+: |t = [\d.]+ s: the tip's deflection .* beyond the beam's reach).*smaller --dt"
+    ),
+)
 add(G, "scene with a mass beyond float32", _cli_bad_scene, Cli(r"areal_density = 1e\+39: outside the float32 range"))
 add(
     G,
