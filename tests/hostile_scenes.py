@@ -216,7 +216,8 @@ add(
     "blow-up (--dt above the limit)",
     _cli_blowup,
     Cli(
-        r"^warpnet: error: (substep \d+, node \d+: |t = [\d.]+ s: the tip's deflection .* beyond the beam's reach).*smaller --dt"
+        r"^warpnet: error: (substep \d+, node \d+: |t = [\d.]+ s: the tip's deflection .* beyond the beam's reach)"
+        r".*smaller --dt"
     ),
 )
 add(G, "scene with a mass beyond float32", _cli_bad_scene, Cli(r"areal_density = 1e\+39: outside the float32 range"))
