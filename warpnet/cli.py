@@ -1,4 +1,6 @@
-"""Command line: ``warpnet run [SCENE]`` and ``warpnet sweep SCENE --set KEY=V1,V2 ...``.
+"""Command line: ``warpnet run [SCENE]``, ``warpnet sweep SCENE --set KEY=V1,V2 ...`` and
+``warpnet fit SCENE --target FILE --params FIELD ...`` (a cloth material fitted to a target drape,
+:mod:`warpnet.diff.cli_fit`).
 
 SCENE is ``spin-up-beam`` (the default: the paper's section-5 example), a built-in cloth scene name (``drape``,
 ``curtain``, ``hanging-cloth``) or a path to a TOML scene file. Outputs go to ``--out`` (default: the current
@@ -104,6 +106,7 @@ def _parser() -> argparse.ArgumentParser:
         "--start-frame", type=int, default=None, help="time code of frame 0 (default: the source's start, else 0)"
     )
     _add_sweep(sub, common)
+    _add_fit(sub, common)
     return p
 
 
@@ -137,6 +140,94 @@ def _add_sweep(sub, common) -> None:
     )
     sw.add_argument("--device", default=None, help="Warp device of every variant (default: a GPU where there is one)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _fit_param(text: str) -> str:
+    """argparse type: a fittable ClothMaterial field or its short name."""
+    from .diff.fit import ALIASES, FIELDS
+
+    if ALIASES.get(text, text) not in FIELDS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a fittable field (one of {', '.join(FIELDS)}, or {', '.join(ALIASES)} for short)"
+        )
+    return text
+
+
+def _bound(text: str) -> tuple[str, float, float]:
+    """argparse type: ``FIELD=LOW,HIGH`` with finite 0 < LOW < HIGH."""
+    field, sep, rest = text.partition("=")
+    parts = rest.split(",")
+    if not sep or not field.strip() or len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected FIELD=LOW,HIGH (e.g. bending=1e-4,1e-2)")
+    low, high = (_positive_float(p.strip()) for p in parts)
+    if not low < high:
+        raise argparse.ArgumentTypeError(f"{text!r}: LOW = {low:g} must be < HIGH = {high:g}")
+    return _fit_param(field.strip()), low, high
+
+
+def _add_fit(sub, common) -> None:
+    fit = sub.add_parser(
+        "fit",
+        parents=[common],
+        help="fit a cloth scene's material to a target drape (warpnet.diff)",
+        description="Fit ClothMaterial fields of a cloth scene so that its last frame matches a target "
+        "(L-BFGS-B on the differentiable rollout's gradient, docs/differentiable.md); writes the scene with the "
+        "fitted [material] table and a JSON report into --out.",
+    )
+    fit.add_argument("scene", help="a cloth scene (drape, curtain, hanging-cloth) or a .toml file")
+    fit.add_argument(
+        "--target",
+        required=True,
+        metavar="FILE",
+        help="the drape to match: a .npy (n, 3) array of node positions [m] or a USD stage (its mesh points at "
+        "the last time code, world meters)",
+    )
+    fit.add_argument(
+        "--target-prim", default=None, metavar="PATH", help="the target stage's mesh prim (default: its first mesh)"
+    )
+    fit.add_argument(
+        "--params",
+        nargs="+",
+        required=True,
+        type=_fit_param,
+        metavar="FIELD",
+        help="fields to fit: bending, stretch, shear, density or the ClothMaterial names (bending_warp, ...)",
+    )
+    fit.add_argument(
+        "--bounds",
+        nargs="+",
+        action="extend",
+        type=_bound,
+        default=[],
+        metavar="FIELD=LOW,HIGH",
+        help="a fitted field's range [SI] (default: a factor 10 either side of the scene's value)",
+    )
+    fit.add_argument("--max-evaluations", type=_count(1), default=40, metavar="N", help="most rollouts (default 40)")
+    fit.add_argument("--out", default=".", metavar="DIR", help="output folder (default: current directory)")
+    fit.add_argument(
+        "--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: the scene's, else Warp's default)"
+    )
+    fit.add_argument("--overwrite", action="store_true", help="replace existing output files")
+    fit.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _fit(args) -> int:
+    from .diff.cli_fit import fit_scene_file
+
+    done = fit_scene_file(
+        args.scene,
+        args.target,
+        args.params,
+        bounds=args.bounds,
+        max_evaluations=args.max_evaluations,
+        out=args.out,
+        target_prim=args.target_prim,
+        device=args.device,
+        progress=not args.no_progress,
+        overwrite=args.overwrite,
+    )
+    print(done.table())
+    return 0
 
 
 def _sweep(args) -> int:
@@ -291,6 +382,8 @@ def _dispatch(args) -> int:
         wp.config.log_level = wp.LOG_WARNING
     if args.command == "sweep":
         return _sweep(args)
+    if args.command == "fit":
+        return _fit(args)
     if args.scene == SPIN_UP:
         return _run_spin_up(args)
     return _run_scene(args)

@@ -103,14 +103,34 @@ def _start_value(material, name: str) -> float:
     return float(v)
 
 
+def check_scene(scene) -> None:
+    """``ValueError`` naming the table of what in ``scene`` (a :class:`~warpnet.scenes.Scene`) a fit cannot take:
+    the implicit integrator, self-contact, mesh colliders, a cloth without the sheet terms (bending != "plate")."""
+    where = scene.source
+    if scene.integrator.get("kind") == "implicit":
+        raise ValueError(f"{where}: [integrator] kind = 'implicit' is not differentiable yet; use the explicit one")
+    if scene.self_contact is not None:
+        raise ValueError(
+            f"{where}: [self_contact]: self-contact is not differentiable (its neighbour grid is rebuilt off the "
+            "tape); remove the table or set enabled = false to fit"
+        )
+    mesh = next((k for k, c in enumerate(scene.colliders) if c["type"] == "mesh"), None)
+    if mesh is not None:
+        raise ValueError(
+            f"{where}: [[colliders]][{mesh}] type = 'mesh': mesh colliders are not differentiable yet "
+            "(plane, sphere, box and capsule are)"
+        )
+    if scene.material.bending != "plate":
+        raise ValueError(
+            f"{where}: [material].bending = {scene.material.bending!r}: a fit needs the sheet terms (bending = 'plate')"
+        )
+
+
 def _setup(scene_or_model, material, network, dt, substeps, frames, force_terms, post_step, device):
     """(model, network, material, dt, substeps, frames, force_terms, post_step) of a scene or a model."""
     if hasattr(scene_or_model, "build") and hasattr(scene_or_model, "material"):
         scene = scene_or_model
-        if scene.integrator.get("kind") == "implicit":
-            raise ValueError(
-                f"{scene.source}: [integrator] kind = 'implicit' is not differentiable yet; use the explicit one"
-            )
+        check_scene(scene)
         model, solver, sim = scene.build(device)
         network = scene.last_build["cloth"]
         material = scene.material if material is None else material
@@ -205,6 +225,7 @@ def fit_material(
         checkpoint=checkpoint,
     )
     frames = count("frames", frames, minimum=1)
+    max_evaluations = count("max_evaluations", max_evaluations, minimum=1)
     history = []
     bar = None
     if progress:
@@ -237,6 +258,8 @@ def fit_material(
         best = [h[1] for h in history]
         if len(best) > STALL and min(best[-STALL:]) >= (1.0 - 1e-3) * min(best[:-STALL]):
             raise _Done(f"STALLED: {STALL} rollouts without lowering the loss by 0.1 %")
+        if len(history) >= max_evaluations:  # L-BFGS-B's maxfun does not count its line searches' extra calls
+            raise _Done(f"STOPPED: max_evaluations = {max_evaluations} rollouts reached")
         return loss, grad
 
     from scipy.optimize import minimize
@@ -269,7 +292,7 @@ def fit_material(
         )
         success, message = bool(res.success), str(res.message)
     except _Done as done:
-        success, message = not str(done).startswith("STALLED"), str(done)
+        success, message = str(done).startswith("CONVERGED"), str(done)
     finally:
         if bar is not None:
             bar.close()
