@@ -6,6 +6,7 @@ import warp as wp
 
 from warpnet.beams.spinup import run_spin_up
 from warpnet.core.checks import substeps_per_frame
+from warpnet.core.sim import NonFiniteStateError
 
 wp.config.quiet = True
 
@@ -26,7 +27,7 @@ def test_a_chosen_tiny_step_is_named_not_the_network():
 
 def test_a_tip_beyond_the_beams_reach_is_refused():
     """The literal RK1 at 0.01 s cannot follow a 300 rad/s spin-up: Y(t) runs off (finite, so no guard trips)."""
-    with pytest.raises(ValueError, match=r"beyond the beam's reach .* the rk1 step dt = 0.01 s"):
+    with pytest.raises(NonFiniteStateError, match=r"beyond the beam's reach .* the rk1 step dt = 0.01 s"):
         run_spin_up(
             "chain", integrator="rk1", dt=0.01, duration=1.0, omega=300.0, ramp=0.5, out_dir=None, usd=False, plot=False
         )

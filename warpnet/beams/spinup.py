@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.checks import count, device_of, positive, real, substeps_per_frame
 from ..core.constraints import RigidRotation, SpinUp
-from ..core.sim import Simulator
+from ..core.sim import NonFiniteStateError, Simulator
 from ..core.stability import critical_time_step
 from ..io.files import OutputFolder, atomic_write, write_text
 from .calibrate import Calibration, calibrate_beam
@@ -332,7 +332,7 @@ def _run(r: _Run, folder) -> SpinUpResult:
         th = spin(s.time)[0]
         ys[s.frame] = -np.sin(th) * x[0] + np.cos(th) * x[1]
         if not abs(ys[s.frame]) <= 2.0 * reach:  # the tip of a beam clamped at its root stays within its length
-            raise ValueError(
+            raise NonFiniteStateError(
                 f"t = {s.time:.4g} s: the tip's deflection Y = {ys[s.frame]:.4g} m is beyond the beam's reach "
                 f"({reach:.3g} m): the {r.integrator} step dt = {s.dt:.4g} s does not resolve the motion; use a "
                 "smaller --dt"

@@ -13,7 +13,8 @@ from .solver import SemiImplicitSolver
 
 class NonFiniteStateError(FloatingPointError):
     """Raised when the state stops being finite (a node's X, V or force, an edge's T, an elbow's M or a term's
-    watched array); the message names the substep and the node first."""
+    watched array; the message names the substep and the node first), or when a run finds it beyond the bounds of
+    its motion (a clamped beam's tip past the beam's length)."""
 
 
 class Simulator:
