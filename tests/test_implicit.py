@@ -310,3 +310,13 @@ def test_an_unconverged_solve_warns_once_with_the_fix():
     with pytest.warns(RuntimeWarning, match=r"stopped at maxiter = 1 .*raise maxiter"):
         sim.run(2)
     assert solver.cg_stats()["unconverged"] > 0
+
+
+def test_every_solver_is_a_solver_of_the_declared_interface():
+    from warpnet.core.rk import SemiImplicitRK
+    from warpnet.core.solver import SemiImplicitSolver, Solver
+
+    model = _oscillator("cpu")
+    for solver in (SemiImplicitSolver(model), ImplicitSolver(model), SemiImplicitRK(model)):
+        assert isinstance(solver, Solver)
+        warpnet.Simulator(model, dt=1e-3, substeps=2, solver=solver).run(1)  # and the Simulator runs it

@@ -8,7 +8,7 @@ import warp as wp
 
 from .checks import MAX_SUBSTEPS_PER_FRAME, count, positive
 from .guard import describe_node, first_nonfinite_node, watched_arrays
-from .solver import SemiImplicitSolver
+from .solver import SemiImplicitSolver, Solver
 
 
 class NonFiniteStateError(FloatingPointError):
@@ -33,7 +33,7 @@ class Simulator:
         dt: float,
         substeps: int = 1,
         state=None,
-        solver: SemiImplicitSolver | None = None,
+        solver: Solver | None = None,
         use_graph: bool | None = None,
         check_finite: bool = True,
     ):
@@ -113,7 +113,8 @@ class Simulator:
         forces = getattr(
             self.solver, "last_forces", None
         )  # the last substep's node forces, where the solver keeps them
-        extra = watched_arrays(self.solver.force_terms + self.solver.post_step)
+        terms = list(getattr(self.solver, "force_terms", ())) + list(getattr(self.solver, "post_step", ()))
+        extra = watched_arrays(terms)
         bad = first_nonfinite_node(self.model, self.state, self._scratch, forces, extra)
         if bad < 0:
             return

@@ -44,6 +44,28 @@ class ForceTerm(Protocol):
 
 
 @runtime_checkable
+class Solver(Protocol):
+    """What :class:`~warpnet.Simulator` needs of a solver (:class:`SemiImplicitSolver`,
+    :class:`~warpnet.integrators.ImplicitSolver`, :class:`~warpnet.core.rk.SemiImplicitRK`).
+
+    ``advance(state_in, state_out, dt)`` writes state_out's X, V and time one step of ``dt`` [s] after state_in;
+    ``step`` does the same and then ``refresh``, which brings a state's T, M and term states up to date with its X
+    (the step contract of docs/architecture.md). ``graph_capturable`` is False where a step runs Python on the host.
+    Optional: ``force_terms`` and ``post_step`` (watched by the non-finite guard), ``last_forces`` (the last step's
+    node forces, for the guard's message) and ``frame_report(frame)`` (called after each checked frame).
+    """
+
+    model: Model
+    graph_capturable: bool
+
+    def advance(self, state_in: State, state_out: State, dt: float) -> None: ...
+
+    def step(self, state_in: State, state_out: State, dt: float) -> None: ...
+
+    def refresh(self, state: State) -> None: ...
+
+
+@runtime_checkable
 class PostStepTerm(Protocol):
     """A term that corrects ``state_out`` after the integration of a substep (colliders, contact projection)."""
 
