@@ -44,6 +44,66 @@ def fan_triangulate(indices: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return np.column_stack([indices[s], indices[s + k + 1], indices[s + k + 2]]).astype(np.int64)
 
 
+def check_polygons(label: str, points, indices, counts, *, merge: float | None = None) -> None:
+    """Refuse, with a ``ValueError`` naming the face and its vertices, a polygon (4 or more vertices) that the fan
+    triangulation of :func:`fan_triangulate` cannot represent: one with a non-finite vertex, one of zero net area
+    (its Newell normal, the sum of p_i x p_i+1, vanishes: a figure-8), or one whose fan folds over (a triangle of
+    zero or negative area along that normal: a self-intersecting polygon, or a concave one whose first vertex does
+    not see all the others). Left to the sheet terms, such a face makes overlapping triangles of opposite normals.
+    Fan triangles that repeat a vertex, or whose vertices lie within ``merge`` [m] (the welding distance) of each
+    other, are dropped by the builder and not checked."""
+    counts, idx = np.asarray(counts, dtype=np.int64), np.asarray(indices, dtype=np.int64)
+    x = np.asarray(points, dtype=np.float64)
+    if not len(counts) or counts.max() < 4:
+        return
+    starts = np.cumsum(counts) - counts
+    corner = x[idx]
+    bad = ~np.isfinite(corner).all(axis=1)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        f = int(np.searchsorted(np.cumsum(counts), k, side="right"))
+        raise ValueError(f"{label}: face {f} = {_face(idx, starts, counts, f)}: vertex {idx[k]} is not finite")
+    rel = corner - np.repeat(corner[starts], counts, axis=0)  # about each face's first vertex, for accuracy
+    succ = np.arange(len(idx)) + 1
+    succ[starts + counts - 1] = starts
+    newell = np.add.reduceat(np.cross(rel, rel[succ]), starts, axis=0)  # twice the vector area of every face
+    tol = 1e-12 * np.maximum.reduceat(np.einsum("ij,ij->i", rel, rel), starts)  # of the squared size
+    nlen = np.linalg.norm(newell, axis=1)
+    tri = fan_triangulate(idx, counts)
+    face = np.repeat(np.arange(len(counts)), np.maximum(counts - 2, 0))
+    p0 = x[tri[:, 0]]
+    d1, d2 = x[tri[:, 1]] - p0, x[tri[:, 2]] - p0
+    area2 = np.einsum("ij,ij->i", np.cross(d1, d2), newell[face]) / np.maximum(nlen, 1e-300)[face]
+    bad = np.flatnonzero((counts[face] >= 4) & ~(area2 > tol[face]))
+    if len(bad):  # dropped by the builder: a repeated vertex, or vertices that welding merges
+        t = tri[bad]
+        drop = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2])
+        if merge is not None:
+            a, b = d1[bad], d2[bad]
+            drop |= np.minimum(np.minimum((a * a).sum(1), (b * b).sum(1)), ((a - b) ** 2).sum(1)) <= merge**2
+        bad = bad[~drop]
+    if not len(bad):
+        return
+    k = bad[0]
+    f, fan = face[k], f"its fan triangulation from vertex {tri[k, 0]}"
+    shown = f"{label}: face {f} = {_face(idx, starts, counts, f)}"
+    if not nlen[f] > tol[f]:
+        raise ValueError(f"{shown}: zero net area (a self-intersecting polygon); split it into triangles")
+    if abs(area2[k]) <= tol[f]:
+        raise ValueError(
+            f"{shown}: {fan} has a triangle {tri[k].tolist()} of zero area (its vertices in a line); split the face "
+            "or start it at another vertex"
+        )
+    raise ValueError(
+        f"{shown}: {fan} folds over: the triangle {tri[k].tolist()} has negative area ({0.5 * area2[k]:.3g} m^2 "
+        "along the face's normal), a self-intersecting or concave polygon; split it into triangles or convex faces"
+    )
+
+
+def _face(idx: np.ndarray, starts: np.ndarray, counts: np.ndarray, f: int) -> list[int]:
+    return idx[starts[f] : starts[f] + counts[f]].tolist()
+
+
 def node_normals(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted vertex normals (unnormalised), from triangles or quads (cross product of the diagonals)."""
     if faces.shape[1] == 3:

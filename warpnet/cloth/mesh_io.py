@@ -13,7 +13,7 @@ from ..core.checks import as_float_array, as_index_array
 from ..core.topology import edge_lengths
 from ..io.usd_read import SourceMesh, error_gist, identifier
 from . import ordering
-from .mesh import fan_triangulate, lumped_areas, triangle_areas
+from .mesh import check_polygons, fan_triangulate, lumped_areas, triangle_areas
 from .network import ClothNetwork
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
@@ -85,6 +85,10 @@ def from_mesh(
             )
         ]
         pins = None
+    merge = 1e-9 * float(np.ptp(verts, axis=0).max()) if weld and len(verts) else None  # as _from_triangles welds
+    for src in sources:  # before any numerical work: the faces that their fan triangulation cannot represent
+        name = f"{src.file}: mesh {src.path}" if src.path else src.file
+        check_polygons(name, src.points, src.face_indices, src.face_counts, merge=merge)
     net = _from_triangles(verts, tris, weld, label, reorder)
     net.meta["sources"] = sources
     if pins is not None:
