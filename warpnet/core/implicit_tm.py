@@ -25,17 +25,15 @@ theta = 1 is the paper's fully implicit reading; docs/integrators.md writes down
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import warp as wp
 import warp.optim.linear as wla
 
+from .cg_solve import CgSolve
 from .implicit_tm_kernels import (
     Axpby,
     Coupling,
     Work,
-    _count_iterations,
     _free_velocity,
     _gather,
     _geometry,
@@ -101,35 +99,16 @@ class ImplicitTM:
         """C^1/2 = (sqrt(K), sqrt(J)), edges then elbows, float."""
         self._ones = wp.ones(size, dtype=float, device=dev)
         self._node_ones = wp.ones(n, dtype=float, device=dev)
-        self._stats = wp.zeros(4, dtype=int, device=dev)
         self._c2 = 0.0
         op = wla.LinearOperator((size, size), float, dev, self._matvec)
         pre = wla.LinearOperator((size, size), float, dev, self._precondition)
-        cg = functools.partial(wla.cg, op, self._rhs, self.z, tol=self.tol, maxiter=self.maxiter, M=pre, run=False)
-        # check_every=0 keeps the solve on the device (and capturable); on CUDA it needs conditional graph nodes
-        # when captured, and is run with host checks when not (a graph per solve would cost more than it saves).
-        self._cg_device = cg(check_every=0, use_graph=dev.is_cuda)
-        self._cg_host = None
-        self.device_solve_ok = True
+        self._cg = CgSolve(op, pre, self._rhs, self.z, tol=self.tol, maxiter=self.maxiter)
+        self.device_solve_ok = self._cg.capturable
         """Whether the on-device solve can be captured (always on the CPU; with conditional graph nodes on CUDA)."""
-        if dev.is_cuda:
-            self._cg_host = cg(check_every=5, use_graph=False)
-            # One solve of the zero system now: it creates and loads the CG's loop-condition kernel, which would
-            # otherwise be first loaded inside the Simulator's graph capture.
-            self.device_solve_ok = wp.is_conditional_graph_supported()
-            if self.device_solve_ok:
-                self._cg_device()
 
     def cg_stats(self) -> dict:
         """CG work so far: solves, mean and largest iteration count, solves that stopped at ``maxiter``."""
-        s = self._stats.numpy()
-        solves = int(s[0])
-        return {
-            "solves": solves,
-            "iterations_mean": float(s[1]) / max(solves, 1),
-            "iterations_max": int(s[2]),
-            "unconverged": int(s[3]),
-        }
+        return self._cg.summary()
 
     def derivative(self, y: State, dt: float) -> None:
         """D(y) over ``dt`` [s]: ``z`` and ``dv`` (dX = dt V is left to the caller)."""
@@ -152,25 +131,12 @@ class ImplicitTM:
         wp.launch(_free_velocity, dim=n, inputs=inputs, outputs=[self._work], device=dev)
         # step 2: the right-hand side -tau C^1/2 G^T (V + theta (u0 - V)), then CG
         self._gather(self._work.ubar, self._node_ones, -float(dt), _axpby(self._rhs, self._rhs, self._rhs, 0.0, 0.0))
-        if self._cg_host is not None and not dev.is_capturing:
-            it, _, _ = self._cg_host()
-            self._host_stats(it)
-        else:
-            it, r2, atol2 = self._cg_device()
-            wp.launch(_count_iterations, dim=1, inputs=[it, r2, atol2], outputs=[self._stats], device=dev)
+        self._cg()
         # step 3: dV from eq. (43) at X' with T + theta dT, M + theta dM
         self._forces.zero_()
         self._scatter(*self.split(self.z), self.sqrt_c, self._forces)
         inputs = [y.velocities, float(self.theta * dt)]
         wp.launch(_velocity_increment, dim=n, inputs=inputs, outputs=[self._work], device=dev)
-
-    def _host_stats(self, iterations: int) -> None:
-        s = self._stats.numpy()
-        s[0] += 1
-        s[1] += iterations
-        s[2] = max(s[2], iterations)
-        s[3] += int(iterations >= self.maxiter)
-        self._stats.assign(s)
 
     # -- the operator G and its transpose ------------------------------------------------------------------------
     def split(self, arr):

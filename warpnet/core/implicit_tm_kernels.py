@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import warp as wp
 
-from .elbow import EPS
 from .integrate import free_node_velocity
 from .model import NodeParams, StateArrays
+from .network_tangent import elbow_gradients
 
 
 @wp.struct
@@ -72,21 +72,8 @@ def _geometry(g: Coupling, work: Work, c2: float):
     else:
         q = k - g.edge_count
         n = g.elbow_nodes[q]
-        dj = x[n[1]] - x[n[0]]
-        dk = x[n[2]] - x[n[0]]
-        rp = 1.0 / wp.length(dj)
-        rq = 1.0 / wp.length(dk)
-        u = dj * rp
-        v = dk * rq
-        s = wp.length(wp.cross(u, v))
-        c = wp.dot(u, v)
-        gj = wp.vec3(0.0)
-        gk = wp.vec3(0.0)
-        if s > EPS:
-            # grad of theta at a_i^p and a_i^q: the force of a unit moment, eq. (17); its transpose is eq. (45)'s
-            # rate. A collinear elbow has no defined direction (docs/paper-notes.md, note 2): no coupling there.
-            gj = (c * u - v) * (rp / s)
-            gk = (c * v - u) * (rq / s)
+        # grad of theta at a_i^p and a_i^q; a collinear elbow has no coupling (docs/paper-notes.md, note 2)
+        gj, gk, straight, u, rp, rq = elbow_gradients(x, n)
         g.grad_j[q] = gj
         g.grad_k[q] = gk
         gi = gj + gk
@@ -169,14 +156,3 @@ def _velocity_increment(velocities: wp.array(dtype=wp.vec3), dt: float, work: Wo
 def _inverse_diagonal(g: Coupling, lin: Axpby):
     i = wp.tid()
     lin.z[i] = lin.alpha * lin.x[i] / g.diag[i] + lin.beta * lin.y[i]
-
-
-@wp.kernel
-def _count_iterations(
-    iterations: wp.array(dtype=int), r2: wp.array(dtype=float), atol2: wp.array(dtype=float), stats: wp.array(dtype=int)
-):
-    stats[0] = stats[0] + 1
-    stats[1] = stats[1] + iterations[0]
-    stats[2] = wp.max(stats[2], iterations[0])
-    if r2[0] > atol2[0]:
-        stats[3] = stats[3] + 1

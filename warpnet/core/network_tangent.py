@@ -73,8 +73,10 @@ def _edge_tangent_blocks(
 
 
 @wp.func
-def _elbow_gradients(x: wp.array(dtype=wp.vec3), n: wp.vec3i):
-    """(g_j, g_k, straight, u, 1/l_p, 1/l_q): d phi/dx at a_i^p and a_i^q (d phi/dx_i = -(g_j + g_k))."""
+def elbow_gradients(x: wp.array(dtype=wp.vec3), n: wp.vec3i):
+    """(g_j, g_k, straight, u, 1/l_p, 1/l_q) of elbow nodes ``n`` = (i, a_i^p, a_i^q): d phi/dx at a_i^p and a_i^q
+    (d phi/dx_i = -(g_j + g_k)), the force of a unit moment of eq. (17) and the transpose of eq. (45)'s rate; zero
+    at a straight elbow, whose bend has no direction (docs/paper-notes.md, note 2), with ``straight`` = 1."""
     dj = x[n[1]] - x[n[0]]
     dk = x[n[2]] - x[n[0]]
     rp = 1.0 / wp.length(dj)
@@ -106,7 +108,7 @@ def _elbow_tangent(
 ):
     q = wp.tid()
     n = elbows.nodes[q]
-    gj, gk, straight, u, rp, rq = _elbow_gradients(positions, n)
+    gj, gk, straight, u, rp, rq = elbow_gradients(positions, n)
     k = scale * elbows.stiffness[q]
     dj = direction[n[1]] - direction[n[0]]
     dk = direction[n[2]] - direction[n[0]]
@@ -138,7 +140,7 @@ def _elbow_tangent_blocks(
 ):
     q = wp.tid()
     n = elbows.nodes[q]
-    gj, gk, straight, u, rp, rq = _elbow_gradients(positions, n)
+    gj, gk, straight, u, rp, rq = elbow_gradients(positions, n)
     k = scale * elbows.stiffness[q]
     if straight == 0:
         gi = gj + gk

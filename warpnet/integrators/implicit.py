@@ -24,14 +24,13 @@ point whatever the CG tolerance, since there the residual is zero. docs/integrat
 
 from __future__ import annotations
 
-import functools
 import warnings
 
 import warp as wp
 import warp.optim.linear as wla
 
+from ..core.cg_solve import CgSolve
 from ..core.checks import count, positive
-from ..core.implicit_tm_kernels import _count_iterations
 from ..core.model import Model, State
 from ..core.network_tangent import network_tangent, network_tangent_blocks
 from ..core.solver import SemiImplicitSolver
@@ -106,37 +105,21 @@ class ImplicitSolver(SemiImplicitSolver):
         else:
             self._prev_x = self._prev_v = self._last_x = self._last_v = self._velocity  # not read
         self._dt = 0.0
-        self._stats = wp.zeros(4, dtype=int, device=dev)
-        self._reported, self._warned = 0, False
         self._tangent_terms = [t for t in self.force_terms if callable(getattr(t, "tangent", None))]
         op = wla.LinearOperator((n, n), wp.vec3, dev, self._matvec)
         pre = wla.LinearOperator((n, n), wp.vec3, dev, self._precondition)
-        cg = functools.partial(
-            wla.cg, op, self._rhs, self._dv, tol=self.tol, atol=0.0, maxiter=self.maxiter, M=pre, run=False
-        )
-        # check_every=0 keeps the solve on the device and capturable (conditional graph nodes on CUDA); outside a
-        # capture on CUDA the host-checked variant stops as soon as it converges
-        self._cg_device = cg(check_every=0, use_graph=dev.is_cuda)
-        self._cg_host = cg(check_every=10, use_graph=False) if dev.is_cuda else None
-        if dev.is_cuda and wp.is_conditional_graph_supported():
-            self._cg_device()  # loads the loop-condition kernel before any capture
+        self._cg = CgSolve(op, pre, self._rhs, self._dv, tol=self.tol, atol=0.0, maxiter=self.maxiter)
+        self._reported, self._warned = 0, False
 
     # -- statistics --------------------------------------------------------------------------------------------
     def cg_stats(self) -> dict:
         """CG work so far: solves, mean and largest iteration count, solves that stopped at ``maxiter``."""
-        s = self._stats.numpy()
-        solves = int(s[0])
-        return {
-            "solves": solves,
-            "iterations_mean": float(s[1]) / max(solves, 1),
-            "iterations_max": int(s[2]),
-            "unconverged": int(s[3]),
-        }
+        return self._cg.summary()
 
     def frame_report(self, frame: int) -> None:
         """Called by :class:`~warpnet.Simulator` after each frame (with ``check_finite``): one warning per solver the
         first time solves stop at ``maxiter`` above the tolerance, since their velocities are then not converged."""
-        s = self._stats.numpy()
+        s = self._cg.stats.numpy()
         if s[3] > self._reported and not self._warned:
             self._warned = True
             warnings.warn(
@@ -172,7 +155,7 @@ class ImplicitSolver(SemiImplicitSolver):
             inputs = [nodes, base.arrays, self._velocity, self.forces, h]
             wp.launch(_residual, dim=n, inputs=inputs, outputs=[self._rhs, self._dv], device=dev)
             self._preconditioner(trial, h)
-            self._solve()
+            self._cg()
             wp.launch(_update, dim=n, inputs=[nodes, self._dv], outputs=[self._velocity], device=dev)
         inputs = [nodes, state_in.arrays, base.arrays, self._velocity, h, wp.float64(dt)]
         wp.launch(_finish, dim=n, inputs=inputs, outputs=[state_out.arrays, self._accel], device=dev)
@@ -185,20 +168,6 @@ class ImplicitSolver(SemiImplicitSolver):
             driver.apply(state_out)
         for term in self.post_step:
             term(model, state_in, state_out, dt)
-
-    def _solve(self) -> None:
-        dev = self.model.device
-        if self._cg_host is not None and not dev.is_capturing:
-            it, _, _ = self._cg_host()
-            s = self._stats.numpy()
-            s[0] += 1
-            s[1] += it
-            s[2] = max(s[2], it)
-            s[3] += int(it >= self.maxiter)
-            self._stats.assign(s)
-        else:
-            it, r2, atol2 = self._cg_device()
-            wp.launch(_count_iterations, dim=1, inputs=[it, r2, atol2], outputs=[self._stats], device=dev)
 
     # -- the operator --------------------------------------------------------------------------------------------
     def _stiffness_product(self, direction: wp.array, out: wp.array, h: float) -> None:
