@@ -12,12 +12,46 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..core.checks import positive
+import numpy as np
+
+from ..core.checks import positive, real, vec3
 from ..core.membrane_nodal import check_smoothing
 
 BENDING = ("plate", "straight", "all", "none")
 """Bending models of a cloth: "plate" (membrane triangles + the plate term, mesh-independent; the default) or the
 edge/elbow mapping with the elbow policy "straight", "all" or "none"."""
+
+_WHO = "ClothMaterial: "
+_NUMBERS = {
+    # field: (unit, None allowed, 0 allowed)
+    "areal_density": ("kg/m^2", False, False),
+    "stretch_stiffness": ("N/m", True, False),
+    "stretch_warp": ("N/m", True, False),
+    "stretch_weft": ("N/m", True, False),
+    "shear_stiffness": ("N/m", True, True),
+    "bending_stiffness": ("N m", False, True),
+    "bending_warp": ("N m", True, True),
+    "bending_weft": ("N m", True, True),
+    "poisson": ("-", False, True),
+    "stretch_damping": ("s", False, True),
+    "bending_damping": ("s", False, True),
+    "straight_tol": ("rad", False, False),
+    "thickness": ("m", False, True),
+}
+"""The numeric fields of a :class:`ClothMaterial`: unit, whether None (not given) is allowed, whether 0 is."""
+
+
+def _number(name: str, value, unit: str, *, optional: bool, zero: bool) -> float | None:
+    """A numeric field checked by type (a real number: not a string, a list, a bool or None unless ``optional``),
+    then by value (:func:`~warpnet.core.checks.positive`; ``poisson`` only finite, its range is checked after)."""
+    if value is None and optional:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        alt = " or None" if optional else ""
+        raise ValueError(f"{_WHO}{name} = {value!r}: expected a number [{unit}]{alt}")
+    if name == "poisson":
+        return real(f"{_WHO}{name}", value)
+    return positive(f"{_WHO}{name}", value, allow_zero=zero)
 
 
 @dataclass(frozen=True)
@@ -68,41 +102,26 @@ class ClothMaterial:
     warp_direction: tuple | None = None
 
     def __post_init__(self):
-        positive("areal_density", self.areal_density)
+        for name, (unit, optional, zero) in _NUMBERS.items():
+            object.__setattr__(self, name, _number(name, getattr(self, name), unit, optional=optional, zero=zero))
         if self.stretch_stiffness is None and (self.stretch_warp is None or self.stretch_weft is None):
-            raise ValueError("stretch_stiffness: give it [N/m] (or both stretch_warp and stretch_weft)")
-        for name in ("stretch_stiffness", "stretch_warp", "stretch_weft"):
-            if getattr(self, name) is not None:
-                positive(name, getattr(self, name))
-        for name in (
-            "bending_stiffness",
-            "bending_warp",
-            "bending_weft",
-            "shear_stiffness",
-            "stretch_damping",
-            "bending_damping",
-            "thickness",
-        ):
-            if getattr(self, name) is not None:
-                positive(name, getattr(self, name), allow_zero=True)
-        positive("straight_tol", self.straight_tol)
-        if not (0.0 <= self.poisson < 0.5) or not math.isfinite(self.poisson):
-            raise ValueError(f"poisson = {self.poisson!r}: must lie in [0, 0.5)")
+            raise ValueError(f"{_WHO}stretch_stiffness: give it [N/m] (or both stretch_warp and stretch_weft)")
+        if not 0.0 <= self.poisson < 0.5:
+            raise ValueError(f"{_WHO}poisson = {self.poisson!r}: must lie in [0, 0.5)")
         if self.poisson**2 * self.weft / self.warp >= 1.0:
             raise ValueError(
-                f"poisson = {self.poisson!r}: nu_12 nu_21 = {self.poisson**2 * self.weft / self.warp:.3g}"
+                f"{_WHO}poisson = {self.poisson!r}: nu_12 nu_21 = {self.poisson**2 * self.weft / self.warp:.3g}"
                 " must be < 1 for a stable sheet"
             )
-        object.__setattr__(self, "membrane_smoothing", check_smoothing("membrane_smoothing", self.membrane_smoothing))
-        if self.bending not in BENDING:
-            raise ValueError(f"bending = {self.bending!r}: expected one of {BENDING}")
+        smoothing = check_smoothing(f"{_WHO}membrane_smoothing", self.membrane_smoothing)
+        object.__setattr__(self, "membrane_smoothing", smoothing)
+        if not isinstance(self.bending, str) or self.bending not in BENDING:
+            raise ValueError(f"{_WHO}bending = {self.bending!r}: expected one of {BENDING}")
         if self.warp_direction is not None:
-            d = tuple(float(v) for v in self.warp_direction)
-            if len(d) != 3 or not all(math.isfinite(v) for v in d) or math.hypot(*d) == 0.0:
-                raise ValueError(f"warp_direction = {self.warp_direction!r}: expected a non-zero 3-vector")
-            object.__setattr__(self, "warp_direction", d)
+            d = vec3(f"{_WHO}warp_direction", self.warp_direction, nonzero=True)
+            object.__setattr__(self, "warp_direction", tuple(float(v) for v in d))
         if self.bending != "plate" and self.stretch_stiffness is None:
-            raise ValueError(f"bending = {self.bending!r} (the edge/elbow mapping) needs stretch_stiffness")
+            raise ValueError(f"{_WHO}bending = {self.bending!r} (the edge/elbow mapping) needs stretch_stiffness")
 
     # -- resolved values ----------------------------------------------------------------------------------------------
     @property
@@ -150,12 +169,15 @@ class ClothMaterial:
         """From a Young's modulus E [Pa], a thickness t [m] and a Poisson ratio: k_s = E t and
         D = E t^3 / (12 (1 - nu^2)). Give the mass as ``density`` [kg/m^3] (rho_A = rho t) or ``areal_density``
         [kg/m^2]; other keywords go to the constructor."""
-        E, t = positive("E", E), positive("thickness", thickness)
+        E = _number("E", E, "Pa", optional=False, zero=False)
+        t = _number("thickness", thickness, "m", optional=False, zero=False)
+        poisson = _number("poisson", poisson, "-", optional=False, zero=True)
         if not (-1.0 < poisson < 0.5):
-            raise ValueError(f"poisson = {poisson!r}: must lie in (-1, 0.5)")
+            raise ValueError(f"{_WHO}poisson = {poisson!r}: must lie in (-1, 0.5)")
+        density = _number("density", density, "kg/m^3", optional=True, zero=False)
         if (density is None) == (areal_density is None):
-            raise ValueError("give exactly one of density [kg/m^3] or areal_density [kg/m^2]")
-        rho_a = positive("density", density) * t if density is not None else areal_density
+            raise ValueError(f"{_WHO}give exactly one of density [kg/m^3] or areal_density [kg/m^2]")
+        rho_a = density * t if density is not None else areal_density
         if poisson >= 0.0 and kwargs.get("bending", "plate") == "plate":
             kwargs.setdefault("poisson", poisson)
         return cls(rho_a, E * t, E * t**3 / (12.0 * (1.0 - poisson**2)), **kwargs)

@@ -422,7 +422,7 @@ def _material(t: _Table) -> ClothMaterial:
             t["areal_density"], t["stretch_stiffness"], t["bending_stiffness"] or 0.0, poisson=t["poisson"], **common
         )
     except ValueError as exc:
-        raise SceneError(f"{t.where}: [material]: {exc}") from exc
+        raise SceneError(f"{t.where}: [material]: {str(exc).removeprefix('ClothMaterial: ')}") from exc
 
 
 def _collider(where: str, k: int, spec) -> dict:
