@@ -39,6 +39,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .core.checks import device_of
 from .io.files import OutputFolder, write_text
 from .sweep_summary import RESULT, Summary, jsonable, read_result, scene_digest, seal
 
@@ -295,6 +296,8 @@ def run_sweep(
     t0 = time.perf_counter()
     variants = expand(sets)
     check_variants(scene, variants)
+    if device is not None and address in (None, "local"):  # the workers run here: refuse a device it lacks now
+        device_of(device)
     out = Path(out_dir)
     with OutputFolder(out):  # one sweep at a time in a folder; stale temporaries of a killed one are removed
         return _sweep_into(out, scene, variants, address, workers, device, progress, on_variant, t0)

@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from . import topology as topo
-from .checks import face_array, positive, real, vec3
+from .checks import device_of, face_array, positive, real, vec3
 
 
 @wp.struct
@@ -185,7 +185,7 @@ class Model:
             p = zero[0]
             raise ValueError(f"edges[{p}] = {e[p].tolist()}: zero length (both ends at {x0[e[p, 0]].tolist()})")
         _check_float32_lengths(x0, e)
-        self.device = wp.get_device(device)
+        self.device = device_of(device)
         self.node_count, self.edge_count = n, m
         self.edges = e
         """Edge end nodes (B(p), E(p)), B(p) < E(p), shape (edge_count, 2), NumPy int64."""

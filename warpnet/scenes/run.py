@@ -98,7 +98,8 @@ def run_scene(
             over["integrator.substeps"] = math.ceil(sc.integrator["substeps"] * (resolution - 1) / old)
         sc = sc.with_overrides(over)
     n_frames = sc.frames if frames is None else count("frames", frames, minimum=1, maximum=MAX_FRAMES)
-    device = device_of(device if device is not None else sc.integrator["device"])
+    where = "device" if device is not None else f"{sc.source}: [integrator].device"
+    device = device_of(device if device is not None else sc.integrator["device"], where)
     with OutputFolder(out_dir) as folder:
         paths = {}
         for key in ("usd", "override"):
