@@ -13,6 +13,7 @@
   SIGHUP raise :class:`Terminated` (SIGINT raises ``KeyboardInterrupt`` as usual), so the writers' cleanup runs and
   every temporary is removed before the process exits.
 - :func:`inside` resolves a relative output path from a scene file and rejects one that would leave the folder.
+- A write that fails for lack of space ends in one :class:`~warpnet.io.full_disk.DiskFull` naming the file.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ import uuid
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+
+from .full_disk import DiskFull, free_space, is_disk_full, reporting_full_disk
 
 try:
     import fcntl
@@ -150,9 +153,10 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], *, overw
     tmp = temp_name(path)
     _live.add(tmp)
     try:
-        write(str(tmp))
-        sync_tree(tmp)
-        commit(tmp, path, overwrite=overwrite)
+        with reporting_full_disk(path):  # one line naming the file; an earlier path is untouched
+            write(str(tmp))
+            sync_tree(tmp)
+            commit(tmp, path, overwrite=overwrite)
         sync_dir(path.parent)
     finally:
         _remove(tmp)
@@ -328,8 +332,17 @@ class OutputFolder:
                 if not same:
                     os.close(fd)
                     continue
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
+            try:
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+            except OSError as exc:
+                os.close(fd)
+                with contextlib.suppress(OSError):
+                    lock.unlink()
+                if is_disk_full(exc):
+                    why = f"cannot take its lock {lock.name}: the disk is full ({free_space(p)}); nothing in it changed"
+                    raise DiskFull(exc.errno, f"output folder {p}: {why}", str(p)) from None
+                raise
             self._fd = fd
             return
         raise OutputFolderBusy(f"{p}: could not take the lock {lock}")

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .files import Publishing
+from .full_disk import full_disk_named
 from .usd_fields import VELOCITIES, auto_color, frame_velocities, node_fields
 from .usd_files import check_target, generation_dirs, publish, remove
 from .usd_layers import ColliderGeometry, color_sample, diverging_colors, prim_colors, robust_range, write_top_layer
@@ -71,6 +72,7 @@ class UsdExporter(Publishing):
     ``UsdPreviewSurface`` on displayColor, ``colliders`` shows collider meshes (module docstring).
     """
 
+    @full_disk_named()
     def __init__(
         self,
         path: str | os.PathLike,
@@ -206,6 +208,7 @@ class UsdExporter(Publishing):
         t = state.t if time is None else time
         self.write_frame(state.positions.numpy(), vel, tens, fields.get("moment"), t, fields.get("stress"))
 
+    @full_disk_named()
     def write_frame(
         self,
         positions: np.ndarray,
@@ -250,6 +253,7 @@ class UsdExporter(Publishing):
             self._commit(self._pending, frame)
         self._pending = frame
 
+    @full_disk_named()
     def close(self) -> Path:
         """Finish the stage and rename it into place; returns the final path (idempotent)."""
         if self._state == "closed":
