@@ -134,6 +134,23 @@ add(
 )
 add(G, "a single edge", lambda tmp: model(positions=X[:2], edges=[[1, 0]]), Ok(lambda m: m.edges.tolist() == [[0, 1]]))
 
+for label, v in [("'gpu'", "gpu"), ("'cuda:7'", "cuda:7"), ("5", 5), ("'cpu:1'", "cpu:1")]:
+    add(
+        G,
+        f"device {label}",
+        lambda tmp, v=v: model(device=v),
+        Err((V,), rf"device = {v!r}: not available here; available: "),
+    )
+
+
+def _batch_on(device):
+    import warpnet
+
+    return warpnet.batch([model(), model()], device=device)
+
+
+add(G, "batch on device 'gpu'", lambda tmp: _batch_on("gpu"), Err((V,), r"device = 'gpu': not available here"))
+
 # -- builders -----------------------------------------------------------------------------------------------------
 G = "builders (beams, grids, materials)"
 
@@ -213,3 +230,33 @@ add(
 add(G, "grid(2, 2)", lambda tmp: _grid(2, 2), Ok(lambda g: g.node_count == 4))
 add(G, "chain_beam(1)", lambda tmp: _beam("chain_beam", 1), Ok(lambda b: len(b.edges) == 2))
 add(G, "bending stiffness 0", lambda tmp: _material(0.1, 10.0, 0.0), Ok(lambda m: m.bending_stiffness == 0.0))
+for label, kw, pat in [
+    (
+        "bending_warp 'soft'",
+        dict(bending_warp="soft"),
+        r"ClothMaterial: bending_warp = 'soft': expected a number \[N m\]",
+    ),
+    ("poisson '0.3'", dict(poisson="0.3"), r"ClothMaterial: poisson = '0.3': expected a number \[-\]"),
+    ("stretch_warp [100]", dict(stretch_warp=[100.0]), r"ClothMaterial: stretch_warp = \[100.0\]: expected a number"),
+    ("bending_stiffness None", dict(bending_stiffness=None), r"ClothMaterial: bending_stiffness = None: expected a"),
+    ("thickness True", dict(thickness=True), r"ClothMaterial: thickness = True: expected a number \[m\]"),
+    ("shear complex", dict(shear_stiffness=1j), r"ClothMaterial: shear_stiffness = 1j: expected a number \[N/m\]"),
+    (
+        "stretch_damping '0'",
+        dict(stretch_damping="0"),
+        r"ClothMaterial: stretch_damping = '0': expected a number \[s\]",
+    ),
+    ("warp_direction 5", dict(warp_direction=5), r"ClothMaterial: warp_direction = 5: expected a 3-vector"),
+    ("bending an array", dict(bending=np.array([1, 2])), r"ClothMaterial: bending = array\(\[1, 2\]\): expected one"),
+    ("membrane_smoothing [0.5]", dict(membrane_smoothing=[0.5]), r"ClothMaterial: membrane_smoothing = \[0.5\]"),
+]:
+    add(G, f"material {label}", lambda tmp, kw=kw: _material(0.1, 10.0, **kw), Err((V,), pat))
+add(G, "material density '0.1'", lambda tmp: _material("0.1", 10.0), Err((V,), r"areal_density = '0.1': expected a"))
+add(G, "from_young E '1e6'", lambda tmp: _young("1e6", 1e-3, density=1e3), Err((V,), r"E = '1e6': expected a number"))
+add(G, "from_young density [1]", lambda tmp: _young(1e6, 1e-3, density=[1]), Err((V,), r"density = \[1\]: expected a"))
+add(
+    G,
+    "material of numpy numbers",
+    lambda tmp: _material(np.float32(0.25), np.int64(10), np.float64(1e-4)),
+    Ok(lambda m: (type(m.areal_density), m.areal_density, m.stretch_stiffness) == (float, 0.25, 10.0)),
+)

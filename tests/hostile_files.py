@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
 import re
 import signal
@@ -12,7 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from hostile_core import ENV, FILE, PY, ROOT, E, Err, Ok, V, X, add, from_mesh, usda, write
+from hostile_core import ENV, FILE, PY, ROOT, Cli, E, Err, Ok, V, X, add, cli, from_mesh, scene_file, usda, write
 
 FILES_PY = ROOT / "warpnet" / "io" / "files.py"
 
@@ -266,6 +268,86 @@ add(
     slow=True,
 )
 
+# a full disk: ENOSPC from the system, or the USD library's text of it (what usd-core raised on a full tmpfs, abridged)
+_USD_FULL = (
+    "\n\tError in 'pxrInternal_v0_26_11__pxrReserved__::ArFilesystemWritableAsset::Write' at line 78 in file "
+    "/opt/USD/pxr/usd/ar/filesystemWritableAsset.cpp : 'Error occurred writing file: No space left on device'\n"
+    + "\tError in 'Sdf_CrateFile::CrateFile::_UnpackValue' : 'Corrupt asset <>: exception thrown unpacking a value'\n"
+    * 60
+)
+
+
+@contextlib.contextmanager
+def _patched(owner, name, replacement):
+    old = getattr(owner, name)
+    setattr(owner, name, replacement)
+    try:
+        yield
+    finally:
+        setattr(owner, name, old)
+
+
+def _no_space(*args, **kwargs):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def _usd_no_space(layer, *args):
+    from pxr import Tf
+
+    raise Tf.ErrorException(_USD_FULL)
+
+
+def _full_csv(tmp):
+    target = write(tmp, "a.csv", "old")
+    try:
+        with _patched(Path, "write_text", _no_space):
+            return _files().write_text(target, "new", overwrite=True)
+    finally:  # whatever happened, the earlier file is whole and nothing else was left
+        left = sorted(x.name for x in tmp.iterdir())
+        if target.read_text() != "old" or left != ["a.csv"]:
+            raise AssertionError(f"{target.read_text()!r}, {left}")
+
+
+def _full_usd(tmp):
+    from pxr import Sdf
+
+    from warpnet.io.usd import UsdExporter
+
+    with _patched(Sdf.Layer, "Save", _usd_no_space):
+        with UsdExporter(tmp / "c.usd", topology_points=X, edges=E, color_by=None) as ex:
+            ex.write_frame(X)
+
+
+def _full_lock(tmp):
+    with _patched(os, "write", _no_space), _files().OutputFolder(tmp / "o"):
+        pass
+
+
+def _full_cli(tmp, argv, owner, name, replacement):
+    with _patched(owner, name, replacement):
+        return cli(argv, tmp)
+
+
+def _full_scene(tmp):
+    from pxr import Sdf
+
+    scene_file(tmp)
+    return _full_cli(tmp, ["run", "scene.toml", "--out", "o", "--no-progress"], Sdf.Layer, "Save", _usd_no_space)
+
+
+SPIN_CSV = "run --duration 0.05 --network chain --segments 4 --no-usd --no-plot --no-progress --out o".split()
+FULL = r": not written: the disk is full \([\d.]+ (bytes|KiB|MiB|GiB) free\); "
+add(G, "full disk: a CSV", _full_csv, Err((OSError,), r"a\.csv" + FULL + "the earlier a.csv is kept$"))
+add(G, "full disk: a USD chunk (the USD library's text)", _full_usd, Err((OSError,), r"c\.usd" + FULL))
+add(G, "full disk: the output folder's lock", _full_lock, Err((OSError,), r"cannot take its lock .*: the disk is full"))
+add(
+    G,
+    "full disk: warpnet run (spin-up CSV)",
+    lambda tmp: _full_cli(tmp, SPIN_CSV, Path, "write_text", _no_space),
+    Cli(r"spin-up-beam\.csv" + FULL + "nothing was written$"),
+)
+add(G, "full disk: warpnet run SCENE (USD)", _full_scene, Cli(r"scene\.usd" + FULL + "nothing was written$"))
+
 # -- mesh and USD files -------------------------------------------------------------------------------------------
 G = "mesh and USD files"
 QUAD_OBJ = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n"
@@ -309,4 +391,42 @@ add(
     "a valid USD triangle",
     lambda tmp: from_mesh(write(tmp, "t.usda", usda("[(0,0,0), (1,0,0), (1,1,0)]", "[3]", "[0, 1, 2]"))),
     Ok(lambda net: net.node_count == 3),
+)
+BOWTIE = "[(0,0,0), (1,1,0), (1,0,0), (0,1,0)]"
+DART = "[(0.4,0.4,0), (1,0,0), (0.4,1,0), (0,0,0)]"  # its first vertex sees the others: a good fan
+STAR = "[" + ", ".join(f"({np.cos(a):.6f}, {np.sin(a):.6f}, 0)" for a in np.arange(5) * 4 * np.pi / 5) + "]"
+for name, data, pat in [
+    (
+        "USD bowtie quad",
+        usda(BOWTIE, "[4]", "[0, 1, 2, 3]"),
+        r"m.usda: mesh /M: face 0 = \[0, 1, 2, 3\]: zero net area",
+    ),
+    (
+        "USD pentagram face",
+        usda(STAR, "[5]", "[0, 1, 2, 3, 4]"),
+        r"m.usda: mesh /M: face 0 = \[0, 1, 2, 3, 4\]: its fan triangulation from vertex 0 folds over",
+    ),
+    (
+        "USD dart seen from outside its kernel",
+        usda("[(0,0,0), (0.4,0.4,0), (1,0,0), (0.4,1,0)]", "[4]", "[0, 1, 2, 3]"),
+        r"face 0 = \[0, 1, 2, 3\]: .* folds over: the triangle \[0, 1, 2\] has negative area",
+    ),
+    (
+        "USD pentagon starting with three vertices in a line",
+        usda("[(0,0,0), (0.5,0,0), (1,0,0), (1,1,0), (0,1,0)]", "[5]", "[0, 1, 2, 3, 4]"),
+        r"face 0 = \[0, 1, 2, 3, 4\]: .* a triangle \[0, 1, 2\] of zero area \(its vertices in a line\)",
+    ),
+]:
+    add(G, name, lambda tmp, data=data: from_mesh(write(tmp, "m.usda", data)), Err((V,), pat))
+add(
+    G,
+    "bowtie quad from arrays",
+    lambda tmp: from_mesh((np.array([[0.0, 0, 0], [1, 1, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2, 3]]))),
+    Err((V,), r"arrays: face 0 = \[0, 1, 2, 3\]: zero net area \(a self-intersecting polygon\)"),
+)
+add(
+    G,
+    "a dart seen from its reflex corner",
+    lambda tmp: from_mesh(write(tmp, "d.usda", usda(DART, "[4]", "[0, 1, 2, 3]"))),
+    Ok(lambda net: len(net.faces) == 2),
 )

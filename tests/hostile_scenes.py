@@ -108,6 +108,12 @@ add(
 )
 add(
     G,
+    "[integrator] device = 'gpu'",
+    lambda tmp: __import__("warpnet").scenes.run_scene(load(tmp, extra='[integrator]\ndevice = "gpu"'), tmp / "o"),
+    Err((V,), r"scene.toml: \[integrator\].device = 'gpu': not available here; available: "),
+)
+add(
+    G,
     "usd in a subfolder of --out",
     lambda tmp: run_scene_in(tmp, extra='[output]\nusd = "sub/x.usda"'),
     Ok(lambda s: Path(s["usd"]).is_file() and Path(s["usd"]).parent.name == "sub"),
@@ -141,6 +147,12 @@ CLI = [
     ("drape with --integrator", ["run", "drape", "--integrator", "rk4"], r"--integrator.*for spin-up-beam"),
     ("--device cuda:7", ["run", "--device", "cuda:7"], r"device = 'cuda:7': not available here"),
     ("--device banana", ["run", "--device", "banana"], r"device = 'banana': not available here; available: "),
+    ("drape --device gpu", ["run", "drape", "--device", "gpu"], r"device = 'gpu': not available here; available: "),
+    (
+        "sweep --device gpu",
+        ["sweep", "spin-up-beam", "--set", "omega=5,6", "--device", "gpu", "--out", "o"],
+        r"device = 'gpu': not available here; available: ",
+    ),
     ("spin-up with --resolution", ["run", "--resolution", "8"], r"--resolution: only for cloth scenes"),
     ("spin-up with --frames", ["run", "spin-up-beam", "--frames", "8"], r"--frames: only for cloth scenes"),
     ("drape with --dt", ["run", "drape", "--dt", "0.1"], r"--dt: only for spin-up-beam, not for a cloth scene"),
@@ -268,3 +280,9 @@ for name, scene, sets, pat in [
     given = {x.split("=")[0] for x in sets}
     sets = (*sets, *(x for x in SPIN if x.split("=")[0] not in given)) if scene == "spin-up-beam" else sets
     add(G, name, lambda tmp, scene=scene, sets=sets: _sweep(tmp, scene, *sets), Err((V,), pat))
+add(
+    G,
+    "device 'cuda:7'",
+    lambda tmp: __import__("warpnet").sweep.run_sweep("spin-up-beam", ["omega=5,6", *SPIN], tmp / "s", device="cuda:7"),
+    Err((V,), r"device = 'cuda:7': not available here; available: "),
+)

@@ -31,8 +31,6 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from .full_disk import DiskFull, free_space, is_disk_full, reporting_full_disk
-
 try:
     import fcntl
 except ImportError:  # Windows: the lock falls back to an exclusive create
@@ -150,6 +148,8 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], *, overw
     path = Path(path)
     if not overwrite and (path.exists() or path.is_symlink()):
         raise FileExistsError(f"{path} exists: pass --overwrite (overwrite=True) or choose another output folder")
+    from .full_disk import reporting_full_disk  # lazily: importing this module needs the standard library only
+
     tmp = temp_name(path)
     _live.add(tmp)
     try:
@@ -339,6 +339,8 @@ class OutputFolder:
                 os.close(fd)
                 with contextlib.suppress(OSError):
                     lock.unlink()
+                from .full_disk import DiskFull, free_space, is_disk_full
+
                 if is_disk_full(exc):
                     why = f"cannot take its lock {lock.name}: the disk is full ({free_space(p)}); nothing in it changed"
                     raise DiskFull(exc.errno, f"output folder {p}: {why}", str(p)) from None
