@@ -82,6 +82,14 @@ class ImplicitSolver(SemiImplicitSolver):
                 f"scheme = {scheme!r}: expected 'euler' (backward Euler, default) or 'bdf2' (second order)"
             )
         self.scheme = scheme
+        if scheme == "bdf2" and (self.post_step or any(callable(getattr(t, "tangent", None)) for t in force_terms)):
+            warnings.warn(
+                "ImplicitSolver(scheme='bdf2') with contact (post-step terms or a contact force term): BDF2 blew up "
+                "on the drape with contact at 5-10 steps a frame where backward Euler held (docs/integrators.md); "
+                "scheme='euler' is the safe choice there",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         """"euler" (backward Euler, first order, L-stable: the default) or "bdf2" (second order: less numerical
         damping of smooth motion, less robust in contact at large steps; docs/integrators.md)."""
         self.newton_iterations = count("newton_iterations", newton_iterations, minimum=1, maximum=100)
