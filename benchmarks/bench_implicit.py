@@ -60,7 +60,7 @@ def _run(model, solver, dt: float, substeps: int, frames: int, clock) -> tuple[n
     sim.state.assign(model.state())
     sim.frame, sim.time = 0, 0.0
     if hasattr(solver, "cg_stats"):
-        solver._stats.zero_()
+        solver._cg.stats.zero_()  # the warm-up frame's solves left out
     t0 = clock()
     sim.run(frames)
     wp.synchronize_device(model.device)
