@@ -42,6 +42,7 @@ from pathlib import Path
 from .core.checks import device_of
 from .io.files import OutputFolder, write_text
 from .sweep_summary import RESULT, Summary, jsonable, read_result, scene_digest, seal
+from .sweep_values import parse_assignment, parse_value  # noqa: F401 (parse_value is part of this module's API)
 
 SPIN_UP = "spin-up-beam"
 SPIN_UP_KEYS = ("network", "constants", "segments", "dt", "duration", "sample_dt", "omega", "ramp", "usd", "plot")
@@ -114,46 +115,6 @@ class SweepResult:
 
 
 # -- the variants ------------------------------------------------------------------------------------------------
-def parse_value(text: str):
-    """A swept value as TOML reads it (``12``, ``1e-4``, ``true``, ``[1, 0, 0]``, ``"box"``), else the bare text."""
-    from .scenes.schema import tomllib
-
-    text = text.strip()
-    if tomllib is not None:
-        try:
-            return tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            pass
-    return text
-
-
-def parse_assignment(text: str) -> tuple[str, list]:
-    """``"key=v1,v2,..."`` -> (key, [v1, v2, ...]); commas inside brackets or quotes do not split."""
-    key, sep, values = text.partition("=")
-    key = key.strip()
-    if not sep or not key or not values.strip():
-        raise ValueError(f"--set {text!r}: expected KEY=V1,V2,... (e.g. segments=8,16)")
-    parts, depth, quote, cur = [], 0, None, []
-    for ch in values:
-        if quote:
-            quote = None if ch == quote else quote
-        elif ch in "\"'":
-            quote = ch
-        elif ch == "[":
-            depth += 1
-        elif ch == "]":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            parts.append("".join(cur))
-            cur = []
-            continue
-        cur.append(ch)
-    parts.append("".join(cur))
-    if any(not p.strip() for p in parts):
-        raise ValueError(f"--set {text!r}: an empty value")
-    return key, [parse_value(p) for p in parts]
-
-
 def expand(sets: dict[str, Sequence] | Sequence[str]) -> list[Variant]:
     """Every combination of the swept values (the first key varies slowest), as numbered variants."""
     if not isinstance(sets, dict):
