@@ -215,6 +215,16 @@ def _from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str,
     )
 
 
+def written_sources(net: ClothNetwork) -> tuple[list[SourceMesh], np.ndarray | None]:
+    """(sources, vertex_index) that a standalone output writes: the refined mesh of a refined network
+    (``net.meta["refined"]``, one point per node; :func:`warpnet.cloth.refine.refine`), else :func:`sources_of` and
+    ``net.meta["vertex_index"]``. An override layer writes :func:`sources_of` (the source's own points) either way."""
+    refined = net.meta.get("refined")
+    if refined is not None:
+        return [refined], None
+    return sources_of(net), net.meta.get("vertex_index")
+
+
 def sources_of(net: ClothNetwork) -> list[SourceMesh]:
     """The source meshes of ``net`` (``net.meta["sources"]``); for a grid, one quad mesh named "Mesh" whose
     ``st`` runs from (0, 0) at node (0, 0) to (1, 1) at the far corner (vertex interpolation); for other

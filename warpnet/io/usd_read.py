@@ -274,8 +274,12 @@ _xform_times = usd_checks.xform_times
 def read_animated_mesh(path: str | os.PathLike, prim_path: str | None = None):
     """A collider mesh with its animation: (times [s] (K,), world points [m] (K, n, 3) float64, triangles (f, 3)
     int64, prim name). The samples are the union of the points' time samples and those of every transform above;
-    K = 1 for a static mesh. Polygons are fan-triangulated; leftHanded meshes are flipped to rightHanded."""
+    K = 1 for a static mesh. Polygons are fan-triangulated; leftHanded meshes are flipped to rightHanded. A mesh that
+    authors ``subdivisionScheme = "catmullClark"`` is its Catmull-Clark surface (``warpnet.cloth.refine.catmull_clark``,
+    the points of every sample refined alike); one that authors none is read as its polygons (USD's fallback scheme
+    is catmullClark, but meshes written without one are mostly meant as polygons)."""
     from ..cloth.mesh import fan_triangulate
+    from ..cloth.refine import catmull_clark
 
     px = _pxr()
     label = os.fspath(path)
@@ -301,6 +305,12 @@ def read_animated_mesh(path: str | os.PathLike, prim_path: str | None = None):
         frames.append(_apply(_to_world(stage, prim, tc, label), pts, label, what))
     if len({len(f) for f in frames}) != 1:
         raise ValueError(f"{label}: mesh {prim.GetPath()}: the point count changes over time (not supported)")
+    scheme = mesh.GetSubdivisionSchemeAttr()
+    if scheme.HasAuthoredValue() and scheme.Get() == px.UsdGeom.Tokens.catmullClark:
+        pts, quads = catmull_clark(np.concatenate(frames, axis=1), counts, idx)
+        frames = np.split(pts, len(frames), axis=1)
+        tris = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+        tris = tris[:, ::-1].copy() if mesh.GetOrientationAttr().Get() == px.UsdGeom.Tokens.leftHanded else tris
     times = np.array([0.0 if tc == px.Usd.TimeCode.Default() else (float(tc) - start) / tcps for tc in codes])
     return times, np.stack(frames), tris, prim.GetName()
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cloth.mesh import box_mesh, sphere_mesh
-from ..cloth.mesh_io import sources_of
+from ..cloth.mesh_io import sources_of, written_sources
 from ..core.checks import count, device_of
 from ..io.files import OutputFolder, inside
 from .scene import Scene, SceneError, load_scene
@@ -140,8 +140,7 @@ def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callbac
     g = np.abs(np.asarray(sc.gravity_for(sc.last_build["cloth"])))
     color = None if o["color_by"] == "none" else o["color_by"]
     cloth = sc.last_build["cloth"]
-    sources = sources_of(cloth) if o["mesh"] else None
-    vertex_index = cloth.meta.get("vertex_index") if sources is not None else None
+    sources, vertex_index = written_sources(cloth) if o["mesh"] else (None, None)
     shown = collider_geometry(sc, n_frames) if o["colliders"] else []
     exporter = UsdExporter(
         paths["usd"],

@@ -107,13 +107,30 @@ class Scene:
             )
         except (OSError, ValueError) as exc:
             raise SceneError(f"{self.source}: [network].mesh = {net['mesh']!r}: {exc}") from exc
-        scale, shift = net["scale"], np.asarray(net["translate"])
-        cloth.positions = cloth.positions * scale + shift
+        # p -> R (s p) + t in world meters. The sources' to_world stays the asset's own transform, so an override
+        # layer holds the placed points in the source prim's frame: composed over the asset, they are where the
+        # simulation had them (the standalone output's points).
+        scale, shift, rot = net["scale"], np.asarray(net["translate"]), net.get("rotation")
+        lin = scale * (np.eye(3) if rot is None else np.asarray(rot))
+        cloth.positions = cloth.positions @ lin.T + shift
         cloth.node_area = cloth.node_area * scale**2
-        for src in cloth.meta["sources"]:  # keep source -> world exact, for outputs in the source's terms
-            src.to_world = src.to_world @ np.diag([scale, scale, scale, 1.0])
-            src.to_world[3, :3] += shift
-            src.points = src.points * scale + shift
+        for src in cloth.meta["sources"]:  # the points no face uses move with the cloth
+            src.points = src.points @ lin.T + shift
+        from ..cloth.refine import needed_edge_length, refine, warn_if_coarse
+
+        g = float(np.linalg.norm(self.gravity_for(cloth)))
+        where = f"{self.source}: [network].mesh = {net['mesh']!r}"
+        if net["refine"] is not None:
+            h = needed_edge_length(self.material, g) if net["refine"] == "auto" else net["refine"]
+            if not h > 0:
+                raise SceneError(f'{self.source}: [network].refine = "auto": the material has no bending length')
+            vi = cloth.meta["vertex_index"]  # [pins].nodes (file vertices) refined as the file's pins are
+            nodes = [n for n in self.pins["nodes"] if 0 <= n < len(vi) and vi[n] >= 0]
+            try:
+                cloth = refine(cloth, h, pinned=vi[np.asarray(nodes, dtype=np.int64)])
+            except ValueError as exc:
+                raise SceneError(f"{self.source}: [network].refine = {net['refine']!r}: {exc}") from None
+        warn_if_coarse(cloth, self.material, g, where)
         return cloth
 
     def gravity_for(self, cloth: ClothNetwork) -> tuple:

@@ -6,10 +6,12 @@ A scene file (SI units throughout; every table but [network] and [material] is o
                   Y-up USD stage)
     [network]     builder = "grid": nx, ny (nodes), size = [w, h] [m], origin [m], orientation ("xy" | "xz" |
                   "yz" | 3x3 rows), shear; or mesh = "file.obj|.ply|.stl|.usd" (relative to the scene file),
-                  prim (a USD prim path or a list of them), weld, scale, translate [m]; rotate (a grid:
-                  [rx, ry, rz] Euler angles [deg] about x, then y, then z, or {axis = [x, y, z], angle [deg]}),
-                  about the world origin, after origin and orientation; or builder = "disk": a horizontal disk
-                  about origin [m], radius [m], spacing (its mesh size) [m], held_radius [m] (nodes within it held)
+                  prim (a USD prim path or a list of them), weld, scale, translate [m], refine (an edge
+                  length [m] or "auto": the mesh split 1-to-4 until no edge is longer, warpnet.cloth.refine);
+                  rotate ([rx, ry, rz] Euler angles [deg] about x, then y, then z, or {axis = [x, y, z], angle
+                  [deg]}), about the world origin: a grid after origin and orientation, a mesh p -> R (scale p) +
+                  translate; or builder = "disk": a horizontal disk about origin [m], radius [m], spacing (its mesh
+                  size) [m], held_radius [m] (nodes within it held)
     [material]    areal_density [kg/m^2], stretch_stiffness [N/m], bending_stiffness [N m], or young_modulus
                   [Pa] + thickness [m] (+ density [kg/m^3] instead of areal_density); poisson; stretch_warp,
                   stretch_weft, shear_stiffness [N/m], bending_warp, bending_weft [N m], stretch_damping,
@@ -123,11 +125,13 @@ _NETWORK = {
     "scale": ("+", 1.0),
     "translate": ("v3", (0.0, 0.0, 0.0)),
     "rotate": ("any", None),
+    "refine": ("any", None),
     "radius": ("+", 0.15),
     "spacing": ("+", 0.005),
     "held_radius": ("0+", 0.0),
 }
-_GRID_ONLY, _MESH_ONLY = ("nx", "ny", "size", "origin", "orientation", "shear"), ("prim", "weld", "scale", "translate")
+_GRID_ONLY = ("nx", "ny", "size", "origin", "orientation", "shear")
+_MESH_ONLY = ("prim", "weld", "scale", "translate", "refine")
 _DISK_ONLY = ("radius", "spacing", "held_radius")
 _SHEET = {  # the orthotropic sheet's own keys (membrane and plate), by kind
     **dict.fromkeys(("stretch_warp", "stretch_weft"), ("+", None)),
@@ -335,9 +339,10 @@ def _network(t: _Table) -> dict:
             isinstance(prim, str) or (isinstance(prim, list) and prim and all(isinstance(p, str) for p in prim))
         ):
             raise t.error("prim", "expected a USD prim path or a non-empty list of them")
-        if t["rotate"] is not None:
-            raise t.error("rotate", "only for a grid network for now; rotate a mesh with a USD layout layer")
-        return dict(builder="mesh", **{k: t[k] for k in ("mesh", *_MESH_ONLY)})
+        h = t["refine"]
+        if h is not None and h != "auto" and not (_real(h) and h > 0):
+            raise t.error("refine", 'expected an edge length > 0 [m] or "auto"')
+        return dict(builder="mesh", rotation=_rotation(t), **{k: t[k] for k in ("mesh", *_MESH_ONLY)})
     ori = t["orientation"]
     if not (ori in ("xy", "xz", "yz") or (isinstance(ori, list) and np.shape(ori) == (3, 3))):
         raise t.error("orientation", 'expected "xy", "xz", "yz" or 3 rows [u, v, normal]')
