@@ -207,7 +207,7 @@ def test_time_codes_and_rate_from_the_source(tmp_path):
 
 def test_rotated_grid(tmp_path):
     """[network].rotate as Euler XYZ degrees or axis-angle turns the grid about the world origin as SciPy's
-    rotations do (extrinsic x, then y, then z); a mesh network is told to use a layout layer."""
+    rotations do (extrinsic x, then y, then z); mesh networks: tests/test_refine.py."""
     from scipy.spatial.transform import Rotation
 
     base = load_scene("drape", {"network.nx": 4, "network.ny": 3}).cloth().positions
@@ -221,8 +221,6 @@ def test_rotated_grid(tmp_path):
     for bad, msg in (([1, 2], "expected \\[rx, ry, rz\\]"), ({"axis": [0, 0, 0], "angle": 1}, "non-zero")):
         with pytest.raises(SceneError, match=rf"drape\.toml: \[network\]\.rotate = .*{msg}"):
             load_scene("drape", {"network.rotate": bad})
-    with pytest.raises(SceneError, match=r"tablecloth\.toml: \[network\]\.rotate = .*layout layer"):
-        load_scene("tablecloth", {"network.rotate": [90, 0, 0]})
 
 
 def test_shot_layer_moves_with_its_folder(tmp_path):
