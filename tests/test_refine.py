@@ -83,6 +83,8 @@ def test_card_refined_keeps_uvs_pins_and_the_source_points(tmp_path, interpolati
     corner = refine(net, 0.02, pinned=vi[[2]])
     assert corner.meta["pinned"].tolist() == [corner.meta["vertex_index"][2]]
     assert corner_uvs(net).shape == (2, 3, 2)
+    net.uvs = _uv(net.positions - [0.05, 0.0, 1.0])  # per-node UVs (the material frame's) follow the same map
+    np.testing.assert_allclose(refine(net, 0.05).uvs, _uv(refine(net, 0.05).positions - [0.05, 0.0, 1.0]), atol=1e-12)
 
 
 COARSE = pytest.mark.filterwarnings("ignore:.*coarser than the fabric needs")
@@ -217,6 +219,8 @@ def test_refine_refuses_a_grid_and_a_bad_length():
     with pytest.raises(ValueError, match="edge_length"):
         refine(net, 0.0)
     assert refine(net, 1.0) is net  # already fine enough
+    same = refine(net, 1.0, pinned=[1])
+    assert same.meta["pinned"].tolist() == [1] and "pinned" not in net.meta and same.positions is net.positions
 
 
 # -- Catmull-Clark colliders ---------------------------------------------------------------------------------------

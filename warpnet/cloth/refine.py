@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
@@ -88,7 +89,7 @@ def warn_if_coarse(net, material, gravity: float, where: str) -> bool:
     warnings.warn(
         f"{where}: the mesh is coarser than the fabric needs: its longest edge is {have:.3g} m, more than "
         f"{need:.3g} m (1/{EDGES_PER_BENDING_LENGTH} of the bending length c = (D / (rho_A g))^(1/3) = {c:.3g} m); "
-        f'its folds will be too stiff: set [network] refine = "auto" (or an edge length [m])',
+        f'its bends and folds are under-resolved: set [network] refine = "auto" (or an edge length [m])',
         stacklevel=3,
     )
     return True
@@ -105,8 +106,9 @@ def refine(net, edge_length: float, *, pinned=None):
     ``edge_length`` [m] (module docstring): a new :class:`~warpnet.cloth.network.ClothNetwork` with the same meta
     and ``meta["vertex_index"]`` composed, ``meta["pinned"]`` the refined pins of ``meta["pinned"]`` and ``pinned``
     (coarse node indices), ``meta["refined"]`` the refined mesh as a :class:`~warpnet.io.usd_read.SourceMesh` and
-    ``meta["refine"]`` = {edge_length, levels, coarse_nodes: the refined node of every coarse node}. ``net`` itself
-    when no edge is longer than ``edge_length``."""
+    ``meta["refine"]`` = {edge_length, levels, coarse_nodes: the refined node of every coarse node}; per-node UVs
+    (``net.uvs``, the material frame's) are interpolated too. When no edge is longer than ``edge_length``: ``net``
+    (a copy whose ``meta["pinned"]`` holds ``pinned`` too, if given)."""
     h = real("refine: edge_length", edge_length, minimum=0.0, strict=True, device=False)
     faces = np.asarray(net.faces)
     if net.grid_shape is not None or faces.ndim != 2 or faces.shape[1] != 3:
@@ -121,9 +123,7 @@ def refine(net, edge_length: float, *, pinned=None):
             coarse_pins[sel] = True
     levels = levels_for(net, h)
     if levels == 0:
-        if pinned is not None and coarse_pins.any():
-            net.meta["pinned"] = np.flatnonzero(coarse_pins)
-        return net
+        return replace(net, meta=dict(net.meta, pinned=np.flatnonzero(coarse_pins))) if coarse_pins.any() else net
     fits_in_memory(
         f"refine: edge_length = {h:g} m",
         len(faces) * 4.0**levels * REFINED_BYTES_PER_TRIANGLE,
