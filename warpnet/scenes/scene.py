@@ -17,7 +17,8 @@ from ..cloth.mesh_io import USD_SUFFIXES, from_mesh
 from ..cloth.network import ClothNetwork, grid
 from ..core.checks import substeps_per_frame
 from ..core.stability import critical_time_step
-from .schema import SceneError, _merge, parse_tables, tomllib
+from .schema import SceneError, parse_tables, tomllib
+from .tables import merge_overrides
 
 SCENE_DIR = Path(__file__).parent
 """Folder of the built-in scene files."""
@@ -64,7 +65,7 @@ class Scene:
 
     def with_overrides(self, overrides: dict) -> Scene:
         """A re-checked copy with ``overrides`` ({"network.nx": 12} or nested tables) merged in."""
-        merged = _merge(self.data, overrides)
+        merged = merge_overrides(self.data, overrides)
         return Scene(
             source=self.source, data=merged, base_dir=self.base_dir, **parse_tables(merged, self.source, self.name)
         )
@@ -365,5 +366,5 @@ def load_scene(path: str | os.PathLike, overrides: dict | None = None) -> Scene:
         raise SceneError(f"{where}: scene file not found (built-in scenes: {', '.join(list_scenes())})") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{where}: invalid TOML: {exc}") from None
-    merged = _merge(data, overrides or {})
+    merged = merge_overrides(data, overrides or {})
     return Scene(source=where, data=merged, base_dir=p.parent, **parse_tables(merged, where, p.stem))

@@ -51,7 +51,6 @@ Built-in scenes (``warpnet/scenes/*.toml``) load by name: ``load_scene("drape")`
 
 from __future__ import annotations
 
-import copy
 import math
 from pathlib import Path
 from types import SimpleNamespace
@@ -83,32 +82,6 @@ _TABLES = (
     "run",
     "output",
 )
-
-
-def _merge(data: dict, overrides: dict) -> dict:
-    """Deep copy of ``data`` with ``overrides`` merged in; keys may be dotted ("network.nx", "colliders.0.radius").
-    A key that does not lead into the scene's tables and lists is a :class:`SceneError` naming it."""
-    out = copy.deepcopy(data)
-    for key, value in overrides.items():
-        parts = key.split(".") if isinstance(key, str) else [key]
-        node = out
-        for depth, part in enumerate(parts):
-            above = ".".join(map(str, parts[:depth])) or "the scene"
-            if isinstance(node, list):
-                if not str(part).isdigit() or int(part) >= len(node):
-                    raise SceneError(
-                        f"override {key} = {value!r}: {part!r} is not an index of {above} (a list of {len(node)})"
-                    )
-                part = int(part)
-            elif not isinstance(node, dict):
-                raise SceneError(f"override {key} = {value!r}: {above} = {node!r} is not a table")
-            if depth < len(parts) - 1:
-                node = node[part] if isinstance(node, list) else node.setdefault(part, {})
-            elif isinstance(node, dict) and isinstance(value, dict) and isinstance(node.get(part), dict):
-                node[part] = _merge(node[part], value)
-            else:
-                node[part] = copy.deepcopy(value)
-    return out
 
 
 _NETWORK = {
