@@ -5,6 +5,7 @@ limits, and the scene's checks."""
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -120,3 +121,21 @@ def test_cusick_scene_holds_the_disk():
 def test_cusick_scene_bad_network(override, message):
     with pytest.raises(SceneError, match=message):
         load_scene("cusick", override)
+
+
+@pytest.mark.parametrize("spacing, warns", [(0.005, True), (0.0035, False)])
+def test_cusick_scene_warns_when_coarser_than_its_fabric_needs(spacing, warns):
+    """The drape coefficient is within 0.4 % of the finest mesh's at 3.5 mm, not at 5 mm (docs/cloth_validation.md,
+    section 5): c / 4 of the bending length (5.4 mm for this fabric) on the longest edge tells them apart."""
+    sc = load_scene("cusick", {"network.spacing": spacing})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sc.cloth()
+    said = [str(w.message) for w in caught if "coarser than the fabric needs" in str(w.message)]
+    assert bool(said) == warns, said
+    assert not said or said[0].startswith("cusick.toml: ") and said[0].endswith("lower [network].spacing")
+
+
+def test_grid_scene_warns_with_its_own_fix():
+    with pytest.warns(UserWarning, match=r"drape.toml: the mesh is coarser .* raise \[network\]\.nx and ny$"):
+        load_scene("drape", {"network.nx": 16, "network.ny": 16}).cloth()

@@ -79,9 +79,12 @@ def longest_edge(net) -> float:
     return float(edge_lengths(net.positions, net.edges).max(initial=0.0))
 
 
-def warn_if_coarse(net, material, gravity: float, where: str) -> bool:
+def warn_if_coarse(
+    net, material, gravity: float, where: str, fix: str = 'set [network] refine = "auto" (or an edge length [m])'
+) -> bool:
     """A one-line warning (``warnings.warn``) when ``net``'s longest edge exceeds c / EDGES_PER_BENDING_LENGTH for
-    ``material`` under ``gravity`` [m/s^2] (module docstring); True when it warned. ``where`` starts the message."""
+    ``material`` under ``gravity`` [m/s^2] (module docstring); True when it warned. ``where`` starts the message,
+    ``fix`` ends it."""
     c = bending_length(material, gravity)
     need, have = c / EDGES_PER_BENDING_LENGTH, longest_edge(net)
     if not (c > 0 and have > need * (1.0 + 1e-9)):
@@ -89,7 +92,7 @@ def warn_if_coarse(net, material, gravity: float, where: str) -> bool:
     warnings.warn(
         f"{where}: the mesh is coarser than the fabric needs: its longest edge is {have:.3g} m, more than "
         f"{need:.3g} m (1/{EDGES_PER_BENDING_LENGTH} of the bending length c = (D / (rho_A g))^(1/3) = {c:.3g} m); "
-        f'its bends and folds are under-resolved: set [network] refine = "auto" (or an edge length [m])',
+        f"its bends and folds are under-resolved: {fix}",
         stacklevel=3,
     )
     return True

@@ -75,7 +75,7 @@ class Scene:
         net = self.network
         if net["builder"] == "grid":
             try:
-                return grid(
+                cloth = grid(
                     net["nx"],
                     net["ny"],
                     net["size"],
@@ -85,6 +85,7 @@ class Scene:
                 )
             except ValueError as exc:
                 raise SceneError(f"{self.source}: [network]: {exc}") from None
+            return self._checked_size(cloth, "raise [network].nx and ny")
         if net["builder"] == "disk":
             try:
                 cloth = from_mesh(
@@ -95,7 +96,7 @@ class Scene:
             r = np.linalg.norm((cloth.positions - net["origin"])[:, :2], axis=1)  # the ring at held_radius held
             held = r <= net["held_radius"] + 1e-6 * net["spacing"] if net["held_radius"] else np.zeros(len(r), bool)
             cloth.meta["pinned"] = np.flatnonzero(held)
-            return cloth
+            return self._checked_size(cloth, "lower [network].spacing")
         path = self._path(net["mesh"])
         usd = path.suffix.lower() in USD_SUFFIXES
         try:
@@ -132,6 +133,14 @@ class Scene:
             except ValueError as exc:
                 raise SceneError(f"{self.source}: [network].refine = {net['refine']!r}: {exc}") from None
         warn_if_coarse(cloth, self.material, g, where)
+        return cloth
+
+    def _checked_size(self, cloth: ClothNetwork, fix: str) -> ClothNetwork:
+        """``cloth``, after a warning if its edges are too long for the material's bending length
+        (:func:`warpnet.cloth.refine.warn_if_coarse`; ``fix`` says what to change)."""
+        from ..cloth.refine import warn_if_coarse
+
+        warn_if_coarse(cloth, self.material, float(np.linalg.norm(self.gravity_for(cloth))), self.source, fix)
         return cloth
 
     def gravity_for(self, cloth: ClothNetwork) -> tuple:
