@@ -181,7 +181,8 @@ def test_bad_options_are_one_line_errors(target, no_rollout, extra, pattern):
 
 def _one_line(rc, err, pattern):
     assert rc == 2, err
-    lines = err.strip().splitlines()
+    # the 6 x 6 test sheet is coarser than its fabric's bending length: that one-line warning is not the error
+    lines = [line for line in err.strip().splitlines() if not line.startswith("warpnet: warning: ")]
     assert len(lines) == 1 and lines[0].startswith("warpnet: error: "), err
     assert re.search(pattern, lines[0]), lines[0]
 
