@@ -36,7 +36,8 @@ against the float64 elastica): free length c, longest edge 0.42c / 0.21c / 0.10c
 2c, 0.71c / 0.36c / 0.18c / 0.09c: +12.5 / +1.2 / -0.75 / -0.80 % (a grid of the same divisions, the same
 triangles, gives the same to 0.01 %). So edges of c / 4 or less put the sag within about 1.5 % of the converged
 one, edges of c / 2 within about 10 %: the warning fires when the longest edge exceeds c / EDGES_PER_BENDING_LENGTH,
-and ``refine = "auto"`` refines to that length.
+and ``refine = "auto"`` refines to that length. The Cusick drape agrees (docs/cloth_validation.md, section 5): its
+coefficient is within 0.3 % of the finest mesh's for longest edges of c / 4.2 and about 5 % low for c / 3.
 """
 
 from __future__ import annotations
