@@ -44,7 +44,7 @@ class PlateArrays:
 
 
 @wp.func
-def _stencil_heights(
+def stencil_heights(
     values: wp.array(dtype=wp.vec3),
     node: wp.array(dtype=wp.int32),
     coef: wp.array(dtype=wp.vec3),
@@ -118,11 +118,11 @@ def _plate_forces(term: PlateArrays, s: SheetArgs):
     n = nn / nl
     first = term.stencil_start[t]
     last = term.stencil_start[t + 1]
-    curv = _stencil_heights(x, node, coef, first, last, x0, n)
+    curv = stencil_heights(x, node, coef, first, last, x0, n)
     rate = wp.vec3(0.0)
     if term.damping > 0.0:  # the velocities are read only when there is damping
         v = s.velocities
-        rate = _stencil_heights(v, node, coef, first, last, v[tn[0]], n)
+        rate = stencil_heights(v, node, coef, first, last, v[tn[0]], n)
     r = term.rigidity[t]  # (D11, D12, D22, 4 D66)
     m = voigt(r, curv - term.rest_curvature[t])  # moment law, M = C (S - S0)
     s.out[t] = m

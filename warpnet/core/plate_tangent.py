@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .plate import PlateArrays
+from .plate import PlateArrays, stencil_heights
 from .sheet_term import triangle_edges, voigt
 
 
@@ -41,10 +41,7 @@ def _plate_tangent(
     node = term.stencil_node
     first = term.stencil_start[t]
     last = term.stencil_start[t + 1]
-    d0 = direction[tn[0]]
-    ds = wp.vec3(0.0)
-    for k in range(first, last):
-        ds += coef[k] * wp.dot(n, direction[node[k]] - d0)
+    ds = stencil_heights(direction, node, coef, first, last, direction[tn[0]], n)  # dS, the force's own sum
     dm = (scale * term.area[t]) * voigt(term.rigidity[t], ds)
     total = float(0.0)  # noqa: UP018 (a dynamic variable for Warp: it changes in the loop)
     for k in range(first, last):
