@@ -149,6 +149,34 @@ def test_plate_operator_is_the_same_in_any_chunking(monkeypatch):
         assert np.array_equal(a, b)
 
 
+def test_edge_list_and_rings_equal_the_per_triangle_loop():
+    """The edges (sorted by (a, b)), each slot's edge, each edge's triangles and every node's sorted neighbours of a
+    shuffled irregular mesh, against dictionaries filled one triangle at a time; a non-manifold edge and two
+    triangles wound the same way are named."""
+    _, x, tri, _ = MESHES[1]
+    perm = np.random.default_rng(5).permutation(len(x))
+    tri = np.argsort(perm)[tri][np.random.default_rng(6).permutation(len(tri))]
+    faces, ring = {}, [set() for _ in range(len(x))]
+    for k, t in enumerate(tri):
+        for i in range(3):
+            a, b = sorted((int(t[(i + 1) % 3]), int(t[(i + 2) % 3])))
+            faces.setdefault((a, b), []).append(k)
+            ring[a].add(b)
+            ring[b].add(a)
+    edges, inv, adjacent = po._edge_list(tri, len(x))
+    assert edges.tolist() == [list(e) for e in sorted(faces)]
+    for k, t in enumerate(tri):
+        for i in range(3):
+            assert tuple(edges[inv[k, i]]) == tuple(sorted((t[(i + 1) % 3], t[(i + 2) % 3])))
+    assert [[k for k in f if k >= 0] for f in adjacent.tolist()] == [faces[e] for e in sorted(faces)]
+    start, nodes = po._rings(edges, len(x))
+    assert [nodes[start[i] : start[i + 1]].tolist() for i in range(len(x))] == [sorted(r) for r in ring]
+    with pytest.raises(ValueError, match=r"edge \[0, 1\]: shared by 3 triangles \(non-manifold\)"):
+        po._edge_list(np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]), 5)
+    with pytest.raises(ValueError, match=r"edge \[0, 1\]: its two triangles are wound the same way"):
+        po._edge_list(np.array([[0, 1, 2], [0, 1, 3]]), 4)
+
+
 # -- elbows, per node ------------------------------------------------------------------------------------------------
 def reference_elbows(edges, n):
     """Every elbow (i, p, q), p > q, by node, then by the pair of i's incident edges in ascending order."""
@@ -180,6 +208,53 @@ def test_elbows_equal_the_per_node_loop():
         got = all_elbows(edges, n)
         assert got.dtype == np.int64
         assert np.array_equal(got, reference_elbows(edges, n))
+
+
+# -- the membrane's set-up and state, per triangle and per node -------------------------------------------------------
+def reference_membrane_state(m: Membrane, x0, x) -> tuple[np.ndarray, np.ndarray]:
+    """(Dm^-1 (f, 2, 2) by np.linalg.inv of each triangle's oblique rest coordinates, the state S at ``x`` (f, 3)):
+    the yarn strains per triangle, the node averages of strain and law by loops, S = L^T sigma in (E1, E2)."""
+    f, n, a = m.count, len(x0), m.smoothing
+    dm_inv, eps = np.zeros((f, 2, 2)), np.zeros((f, 3))
+    node_area, node_sum, node_law = np.zeros(n), np.zeros((n, 2)), np.zeros((n, 3))
+    for k, tn in enumerate(m.triangles):
+        e1, e2 = m.e1[k], m.e2[k]
+        c, s = m.weft[k] @ e1, m.weft[k] @ e2
+        rest = [x0[tn[j]] - x0[tn[0]] for j in (1, 2)]
+        dm_inv[k] = np.linalg.inv(np.array([(d @ e1 - c * (d @ e2) / s, (d @ e2) / s) for d in rest]).T)
+        d1, d2 = x[tn[1]] - x[tn[0]], x[tn[2]] - x[tn[0]]
+        f1, f2 = d1 * dm_inv[k, 0, 0] + d2 * dm_inv[k, 1, 0], d1 * dm_inv[k, 0, 1] + d2 * dm_inv[k, 1, 1]
+        e11, e22 = 0.5 * (f1 @ f1 - 1.0), 0.5 * (f2 @ f2 - 1.0)
+        eps[k] = e11, e22, (f1 @ f2 - c - c * (e11 + e22)) / s
+        for j in tn:
+            node_area[j] += m.area[k] / 3.0
+            node_sum[j] += m.area[k] / 3.0 * eps[k, :2]
+            node_law[j] += m.area[k] / 3.0 * m.stiffness[k, :3]
+    out = np.zeros((f, 3))
+    for k, tn in enumerate(m.triangles):
+        c11, c12, c22, g = m.stiffness[k]
+        own = np.array([c11 * eps[k, 0] + c12 * eps[k, 1], c12 * eps[k, 0] + c22 * eps[k, 1]])
+        sbar = np.zeros(2)
+        for j in tn:
+            ln, en = node_law[j] / node_area[j], node_sum[j] / node_area[j]
+            sbar += np.array([ln[0] * en[0] + ln[1] * en[1], ln[1] * en[0] + ln[2] * en[1]]) / 3.0
+        sig = np.append(a * sbar + (1.0 - a) * own, g * eps[k, 2])
+        c, s = m.weft[k] @ m.e1[k], m.weft[k] @ m.e2[k]
+        p11, p22, p12 = sig[0] - c / s * sig[2], sig[1] - c / s * sig[2], sig[2] / s  # S = L^T sigma
+        out[k] = p11 + c * (2 * p12 + c * p22), s * s * p22, s * (p12 + c * p22)
+    return dm_inv, out
+
+
+@pytest.mark.parametrize("weft", [None, WEFT])
+def test_membrane_setup_and_state_equal_the_per_triangle_loop(weft):
+    """Dm^-1 in closed form against np.linalg.inv per triangle, the node-smoothed state at a deformed position
+    against loops, on the curved cap."""
+    _, x0, tri, _ = MESHES[2]
+    m = Membrane(x0, tri, LAW * np.linspace(0.5, 1.5, len(tri))[:, None], WARP, weft=weft, smoothing=0.6)
+    x = x0 + 2e-3 * np.random.default_rng(7).normal(size=x0.shape)
+    dm_inv, state = reference_membrane_state(m, x0, x)
+    assert np.abs(m.dm_inv - dm_inv).max() <= 1e-13 * np.abs(dm_inv).max()
+    assert np.abs(m.state_np(x) - state).max() <= 1e-12 * np.abs(state).max()
 
 
 # -- stiffness rows and element node sets ----------------------------------------------------------------------------

@@ -24,7 +24,7 @@ def check_edges(edges: np.ndarray, node_count: int) -> np.ndarray:
         if len(loops):
             p = loops[0]
             raise ValueError(f"edges[{p}] = {edges[p].tolist()}: self-loop (both ends are node {edges[p, 0]})")
-    oriented = np.sort(edges, axis=1)
+    oriented = np.column_stack([np.minimum(edges[:, 0], edges[:, 1]), np.maximum(edges[:, 0], edges[:, 1])])
     if len(oriented):
         key = oriented[:, 0] * node_count + oriented[:, 1]
         order = np.argsort(key, kind="stable")
@@ -41,7 +41,9 @@ def edge_lengths(positions: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """Edge lengths l_p of eq. (5), float64."""
     if len(edges) == 0:
         return np.zeros(0)
-    return np.linalg.norm(positions[edges[:, 1]] - positions[edges[:, 0]], axis=1)
+    x = np.ascontiguousarray(positions, dtype=np.float64)
+    d = np.take(x, edges[:, 1], axis=0) - np.take(x, edges[:, 0], axis=0)  # np.take: faster than fancy indexing
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
 
 
 def all_elbows(edges: np.ndarray, node_count: int) -> np.ndarray:

@@ -103,9 +103,10 @@ def yarn_frame(e1: np.ndarray, e2: np.ndarray, nhat: np.ndarray, weft) -> tuple[
 def membrane_frames(positions, triangles, directions, weft=None):
     """Rest area [m^2] (f,), Dm^-1 (f, 2, 2) of every triangle in its oblique yarn coordinates (module docstring),
     the orthonormal frame (E1, E2), the unit weft b and the yarn angle's (cos, sin) (:func:`yarn_frame`)."""
-    x = np.asarray(positions, dtype=np.float64)
+    x = np.ascontiguousarray(positions, dtype=np.float64)
     tri = np.asarray(triangles, dtype=np.int64)
-    d1, d2 = x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]
+    x0 = np.take(x, tri[:, 0], axis=0)  # np.take: several times faster than fancy indexing for rows
+    d1, d2 = np.take(x, tri[:, 1], axis=0) - x0, np.take(x, tri[:, 2], axis=0) - x0
     nn = np.cross(d1, d2)
     a2 = np.linalg.norm(nn, axis=1)
     bad = np.flatnonzero(a2 <= 1e-300)
@@ -114,11 +115,15 @@ def membrane_frames(positions, triangles, directions, weft=None):
     nhat = nn / a2[:, None]
     e1, e2 = material_frame(directions, nhat)
     b, y = yarn_frame(e1, e2, nhat, weft)
-    dm = np.empty((len(tri), 2, 2))
-    for j, d in enumerate((d1, d2)):  # d = xi_1 a + xi_2 b: d . E2 = s xi_2, d . E1 = xi_1 + c xi_2
+    xi = []  # d = xi_1 a + xi_2 b: d . E2 = s xi_2, d . E1 = xi_1 + c xi_2
+    for d in (d1, d2):
         xi2 = np.einsum("ij,ij->i", d, e2) / y[:, 1]
-        dm[:, 0, j], dm[:, 1, j] = np.einsum("ij,ij->i", d, e1) - y[:, 0] * xi2, xi2
-    return 0.5 * a2, np.linalg.inv(dm), e1, e2, b, y
+        xi.append((np.einsum("ij,ij->i", d, e1) - y[:, 0] * xi2, xi2))
+    (p, r), (q, t) = xi  # Dm = [[p, q], [r, t]], its inverse in closed form
+    det = p * t - q * r
+    dm_inv = np.empty((len(tri), 2, 2))
+    dm_inv[:, 0, 0], dm_inv[:, 0, 1], dm_inv[:, 1, 0], dm_inv[:, 1, 1] = t / det, -q / det, -r / det, p / det
+    return 0.5 * a2, dm_inv, e1, e2, b, y
 
 
 @wp.struct
@@ -244,7 +249,8 @@ class Membrane(SheetTerm):
     # -- float64 reference (host) --------------------------------------------------------------------------------
     def _columns(self, x):
         tri = self.triangles
-        d1, d2 = x[..., tri[:, 1], :] - x[..., tri[:, 0], :], x[..., tri[:, 2], :] - x[..., tri[:, 0], :]
+        x0 = np.take(x, tri[:, 0], axis=-2)
+        d1, d2 = np.take(x, tri[:, 1], axis=-2) - x0, np.take(x, tri[:, 2], axis=-2) - x0
         di = self.dm_inv
         f1 = d1 * di[:, 0, 0, None] + d2 * di[:, 1, 0, None]
         f2 = d1 * di[:, 0, 1, None] + d2 * di[:, 1, 1, None]

@@ -89,9 +89,11 @@ class NodeAverage:
         """Node averages (b, n, k) of per-triangle ``values`` (b, f, k)."""
         b, _, k = values.shape
         n = self.node_count
-        idx = (np.arange(b)[:, None] * n + self.corner_node[None, :]).reshape(-1)
-        v = (np.repeat(values, 3, axis=1) * self.corner_weight[None, :, None]).reshape(-1, k)
-        out = np.stack([np.bincount(idx, weights=v[:, c], minlength=b * n) for c in range(k)], axis=1)
+        idx = self.corner_node if b == 1 else (np.arange(b)[:, None] * n + self.corner_node[None, :]).reshape(-1)
+        v = values * self.corner_weight[::3][None, :, None]  # (A_T / 3) v_T, the same for the three corners
+        out = np.empty((b * n, k))
+        for c in range(k):  # each corner's value, triangle-major
+            out[:, c] = np.bincount(idx, weights=np.repeat(v[..., c], 3, axis=1).reshape(-1), minlength=b * n)
         return out.reshape(b, n, k) * self.inv_node_area[None, :, None]
 
     def node_stress(self, yarn: np.ndarray) -> np.ndarray:
@@ -107,7 +109,9 @@ class NodeAverage:
 
     def triangle_stress(self, yarn: np.ndarray) -> np.ndarray:
         """Sbar_T = (1/3) sum_{n in T} C_n E_n (b, f, 2) [N/m]."""
-        return self.node_stress(yarn)[:, self.triangles].mean(axis=2)
+        s = self.node_stress(yarn)
+        tri = self.triangles
+        return (np.take(s, tri[:, 0], axis=1) + np.take(s, tri[:, 1], axis=1) + np.take(s, tri[:, 2], axis=1)) / 3.0
 
     def _pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(keys n * node_count + j of the pairs (node n, node j of a triangle at n), sorted and distinct; the index

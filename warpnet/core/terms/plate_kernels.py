@@ -1,10 +1,10 @@
-"""Warp kernels (float64, on the CPU) of :mod:`warpnet.core.terms.plate_operator`'s two per-element loops: the normal
-equations of the edges' slope fits (one thread per edge: the Gram matrix, its Cholesky factor and inverse, the
-condition checks and the slope weights) and the triangles' stencil assembly (one thread per triangle: its three
+"""Warp kernels (float64, on the CPU) of :mod:`warpnet.core.terms.plate_operator`'s per-element loops: the normal
+equations of the edges' slope fits (:data:`FIT_FUNC`: the Gram matrix, its Cholesky factor and inverse, the condition
+checks and the slope weights of one edge; run per edge by the fused kernel of :mod:`warpnet.core.terms.plate_edges`
+and by :func:`scaled_fit` on the host's rows) and the triangles' stencil assembly (one thread per triangle: its three
 edges' gradients, a node's terms summed in column order, the nodes sorted). Each kernel computes what its NumPy
 definition in ``plate_operator`` says, element by element, so the results agree to float64 rounding. The plate's
-rest curvature (:func:`curvature`, one thread per triangle) is :meth:`.PlateBending.curvature`'s
-the same way.
+rest curvature (:func:`curvature`, one thread per triangle) is :meth:`.PlateBending.curvature`'s the same way.
 
 The host arrays are passed without copies (``wp.array(..., copy=False)``); a launch on the CPU releases the GIL, so
 the chunks of :func:`warpnet.core.threads.chunked` run side by side on every core.
@@ -40,30 +40,33 @@ def _degree(i: int) -> wp.float64:
     return wp.float64(2.0)
 
 
-def _fit_kernel(cols: int):
-    """The fit kernel of the first ``cols`` monomials (loops over them unrolled)."""
+def _fit_func(cols: int):
+    """The normal-equation fit of the first ``cols`` monomials (loops over them unrolled) as a function: row ``r`` of
+    the scaled coordinates ``us``, ``vs`` and weights ``w`` (its first ``count`` entries), the edge length ``ell``;
+    writes the weights (before the division by l) into row ``e`` of ``slope`` and returns whether the fit settled
+    (plate_operator._scaled_fit)."""
     COLS = wp.constant(cols)
 
-    @wp.kernel
+    @wp.func
     def fit(
         us: wp.array2d(dtype=wp.float64),
         vs: wp.array2d(dtype=wp.float64),
         w: wp.array2d(dtype=wp.float64),
-        ell: wp.array(dtype=wp.float64),
+        r: int,
+        count: int,
+        ell: wp.float64,
         ratio2: wp.float64,
         cond_max: wp.float64,
         slope: wp.array2d(dtype=wp.float64),
-        ok: wp.array(dtype=wp.int32),
-    ):
-        e = wp.tid()
-        width = us.shape[1]
+        e: int,
+    ) -> int:
         zero = wp.float64(0.0)
         one = wp.float64(1.0)
         # G = Q^T W Q over the first ``cols`` monomials (lower triangle)
         g = _mat66d()
-        for k in range(width):
-            wk = w[e, k]
-            q = _monomials(us[e, k], vs[e, k])
+        for k in range(count):
+            wk = w[r, k]
+            q = _monomials(us[r, k], vs[r, k])
             for i in range(COLS):
                 for j in range(COLS):
                     g[i, j] = g[i, j] + wk * q[i] * q[j]
@@ -106,7 +109,7 @@ def _fit_kernel(cols: int):
         big = zero
         small = zero
         for i in range(COLS):
-            d2 = wp.pow(ell[e], wp.float64(2.0) * _degree(i))  # D^2
+            d2 = wp.pow(ell, wp.float64(2.0) * _degree(i))  # D^2
             tr = tr + g[i, i]
             tri = tri + gi[i, i]
             big = big + g[i, i] * d2
@@ -115,13 +118,38 @@ def _fit_kernel(cols: int):
             good = 0
         if not (one / (big * small) > ratio2 * wp.float64(1.000001)):
             good = 0
-        ok[e] = good
-        for k in range(width):
-            q = _monomials(us[e, k], vs[e, k])
+        for k in range(count):
+            q = _monomials(us[r, k], vs[r, k])
             s = zero
             for j in range(COLS):
                 s = s + gi[2, j] * q[j]
-            slope[e, k] = s * w[e, k]
+            slope[e, k] = s * w[r, k]
+        return good
+
+    return fit
+
+
+FIT_FUNC = {cols: _fit_func(cols) for cols in (3, 6)}
+"""The fit functions of 3 (plane) and 6 (quadratic) monomials (:func:`_fit_func`)."""
+
+
+def _fit_kernel(cols: int):
+    """The fit kernel of the first ``cols`` monomials: one thread per row, every entry of the row."""
+    fit_row = FIT_FUNC[cols]
+
+    @wp.kernel
+    def fit(
+        us: wp.array2d(dtype=wp.float64),
+        vs: wp.array2d(dtype=wp.float64),
+        w: wp.array2d(dtype=wp.float64),
+        ell: wp.array(dtype=wp.float64),
+        ratio2: wp.float64,
+        cond_max: wp.float64,
+        slope: wp.array2d(dtype=wp.float64),
+        ok: wp.array(dtype=wp.int32),
+    ):
+        e = wp.tid()
+        ok[e] = fit_row(us, vs, w, e, us.shape[1], ell[e], ratio2, cond_max, slope, e)
 
     return fit
 
@@ -135,12 +163,12 @@ def scaled_fit(us, vs, ell, w, cols: int, ratio: float, cond_max: float) -> tupl
     slope = np.zeros((m, width))
     ok = np.zeros(m, dtype=np.int32)
     if m:
-        arrays = [_wrap(np.ascontiguousarray(a, dtype=np.float64), wp.float64) for a in (us, vs, w, ell)]
+        arrays = [wrap(np.ascontiguousarray(a, dtype=np.float64), wp.float64) for a in (us, vs, w, ell)]
         wp.launch(
             _FIT[cols],
             dim=m,
             inputs=[*arrays, float(ratio * ratio), float(cond_max)],
-            outputs=[_wrap(slope, wp.float64), _wrap(ok, wp.int32)],
+            outputs=[wrap(slope, wp.float64), wrap(ok, wp.int32)],
             device=_DEVICE,
         )
     return slope, ok.astype(bool)
@@ -155,12 +183,30 @@ def _sym(g: wp.vec3d, e1: wp.vec3d, e2: wp.vec3d, o1: wp.float64, o2: wp.float64
 
 
 @wp.func
-def _entry(sten: wp.array2d(dtype=wp.int64), e: wp.int64, pos: int, cnt: int, desc: int) -> int:
-    """The column of edge ``e``'s ``pos``-th smallest stencil node (its ``cnt`` nodes first in the row, in
-    descending order if ``desc``, else ascending)."""
+def _entry(pos: int, cnt: int, desc: int) -> int:
+    """The column of an edge's ``pos``-th smallest stencil node (its ``cnt`` nodes first in the row, in descending
+    order if ``desc``, else ascending)."""
     if desc != 0:
         return cnt - 1 - pos
     return pos
+
+
+@wp.func
+def _node(sten: wp.array2d(dtype=wp.int64), wide: wp.array2d(dtype=wp.int64), tab: int, row: wp.int64, col: int):
+    """Stencil node ``col`` of row ``row`` of the 1-ring table (``tab`` 0) or the widened one (``tab`` 1)."""
+    if tab != 0:
+        return wide[row, col]
+    return sten[row, col]
+
+
+@wp.func
+def _weight(
+    alpha: wp.array2d(dtype=wp.float64), walpha: wp.array2d(dtype=wp.float64), tab: int, row: wp.int64, col: int
+):
+    """Its weight alpha."""
+    if tab != 0:
+        return walpha[row, col]
+    return alpha[row, col]
 
 
 @wp.kernel
@@ -175,6 +221,9 @@ def _triangle_kernel(
     edges: wp.array2d(dtype=wp.int64),
     sten: wp.array2d(dtype=wp.int64),
     alpha: wp.array2d(dtype=wp.float64),
+    wide: wp.array2d(dtype=wp.int64),
+    walpha: wp.array2d(dtype=wp.float64),
+    widx: wp.array(dtype=wp.int64),
     tan: wp.array(dtype=wp.vec3d),
     nu: wp.array(dtype=wp.vec3d),
     ell: wp.array(dtype=wp.float64),
@@ -187,40 +236,53 @@ def _triangle_kernel(
     count: wp.array(dtype=wp.int32),
 ):
     # the divergence theorem S_T = (1/A_T) sum_i l_i sym(g_i (x) o_i), g_i the gradient of edge i of T,
-    # g = sum_k alpha_k w_k nu + (w_b - w_a)/l t, o_i its outward normal; a node's contributions summed
+    # g = sum_k alpha_k w_k nu + (w_b - w_a)/l t, o_i its outward normal; a node's contributions summed.
+    # The first pass (write 0) counts the nodes; the second writes them and their coefficients.
     t = base + wp.tid()
     if write != 0 and count[t] <= 0:
         return
-    width = sten.shape[1]
-    nh = nhat[t]
-    f1 = e1[t]
-    f2 = e2[t]
-    # per slot i (the edge opposite vertex i): its edge, the parts along nu and t / l, its stencil's length and order
+    # per slot i (the edge opposite vertex i): its edge, its stencil's table, row, length and order, and with
+    # ``write`` the parts along nu and t / l
     pnu = wp.mat33d()
     pt = wp.mat33d()
     ed = _vec3l()
+    tab = wp.vec3i()
+    row = _vec3l()
     cnt = wp.vec3i()
     desc = wp.vec3i()
     pos = wp.vec3i()
     for i in range(3):
-        p = tri[t, (i + 1) % 3]
-        q = tri[t, (i + 2) % 3]
-        side = x[q] - x[p]
-        o = wp.cross(side, nh)
-        o = o / wp.length(o)
-        o1 = wp.dot(o, f1)
-        o2 = wp.dot(o, f2)
         e = inv[t, i]
-        w = wp.length(side) / area[t]
-        pnu[i] = _sym(nu[e], f1, f2, o1, o2, w)
-        pt[i] = _sym(tan[e] / ell[e], f1, f2, o1, o2, w)
         ed[i] = e
+        row[i] = e
+        width = sten.shape[1]
+        if widx[e] >= wp.int64(0):
+            tab[i] = 1
+            row[i] = widx[e]
+            width = wide.shape[1]
         c = int(0)  # noqa: UP018 (a variable, not a constant)
-        while c < width and sten[e, c] >= wp.int64(0):
+        while c < width:
+            if _node(sten, wide, tab[i], row[i], c) < wp.int64(0):
+                break
             c += 1
         cnt[i] = c
-        if c > 1 and sten[e, 0] > sten[e, 1]:
-            desc[i] = 1
+        if c > 1:
+            if _node(sten, wide, tab[i], row[i], 0) > _node(sten, wide, tab[i], row[i], 1):
+                desc[i] = 1
+        if write != 0:
+            nh = nhat[t]
+            f1 = e1[t]
+            f2 = e2[t]
+            p = tri[t, (i + 1) % 3]
+            q = tri[t, (i + 2) % 3]
+            side = x[q] - x[p]
+            o = wp.cross(side, nh)
+            o = o / wp.length(o)
+            o1 = wp.dot(o, f1)
+            o2 = wp.dot(o, f2)
+            w = wp.length(side) / area[t]
+            pnu[i] = _sym(nu[e], f1, f2, o1, o2, w)
+            pt[i] = _sym(tan[e] / ell[e], f1, f2, o1, o2, w)
     # merge the three sorted stencils; a node's terms in column order: slot 0's stencil entry, its ends (-t/l at a,
     # +t/l at b), then slot 1's, slot 2's
     big = wp.int64(9223372036854775807)
@@ -231,15 +293,16 @@ def _triangle_kernel(
         low = big
         for i in range(3):
             if pos[i] < cnt[i]:
-                low = wp.min(low, sten[ed[i], _entry(sten, ed[i], pos[i], cnt[i], desc[i])])
+                low = wp.min(low, _node(sten, wide, tab[i], row[i], _entry(pos[i], cnt[i], desc[i])))
         if low == big:
             break
         acc = wp.vec3d()
         for i in range(3):
             if pos[i] < cnt[i]:
-                col = _entry(sten, ed[i], pos[i], cnt[i], desc[i])
-                if sten[ed[i], col] == low:
-                    acc = acc + alpha[ed[i], col] * pnu[i]
+                col = _entry(pos[i], cnt[i], desc[i])
+                if _node(sten, wide, tab[i], row[i], col) == low:
+                    if write != 0:
+                        acc = acc + _weight(alpha, walpha, tab[i], row[i], col) * pnu[i]
                     pos[i] = pos[i] + 1
             if edges[ed[i], 0] == low:
                 acc = acc - pt[i]
@@ -266,27 +329,29 @@ def triangle_stencils(x, tri, frames, inv, stencils, fixed, chunk: int):
     (those with a free node), by :func:`_triangle_kernel`: a pass that counts each triangle's nodes, then one that
     writes them; each over chunks of ``chunk`` triangles on every core (:func:`warpnet.core.threads.chunked`).
     ``frames`` = (unit normal, E1, E2, area) of the triangles, ``inv`` (f, 3) their edges, ``stencils`` = (edges,
-    stencil nodes, alpha, t, nu, l) of all edges, ``fixed`` the held nodes."""
+    1-ring stencil nodes (ne, K), their alpha, widened stencil nodes (nw, K'), their alpha, the row of each edge in
+    the widened table or -1, t, nu, l) of all edges, ``fixed`` the held nodes."""
     from ..threads import chunked
 
     f = len(tri)
-    vec = lambda a: _wrap(np.ascontiguousarray(a, dtype=np.float64), wp.vec3d)  # noqa: E731
-    idx = lambda a: _wrap(np.ascontiguousarray(a, dtype=np.int64), wp.int64)  # noqa: E731
+    vec = lambda a: wrap(np.ascontiguousarray(a, dtype=np.float64), wp.vec3d)  # noqa: E731
+    idx = lambda a: wrap(np.ascontiguousarray(a, dtype=np.int64), wp.int64)  # noqa: E731
+    real = lambda a: wrap(np.ascontiguousarray(a, dtype=np.float64), wp.float64)  # noqa: E731
     nhat, e1, e2, area = frames
-    edges, sten, alpha, t, nu, ell = stencils
-    args = [vec(x), idx(tri), vec(nhat), vec(e1), vec(e2), _wrap(np.ascontiguousarray(area), wp.float64)]
-    args += [idx(inv), idx(edges), idx(sten), _wrap(np.ascontiguousarray(alpha), wp.float64), vec(t), vec(nu)]
-    args += [_wrap(np.ascontiguousarray(ell), wp.float64), _wrap(np.asarray(fixed).view(np.uint8), wp.uint8)]
+    edges, sten, alpha, wide, walpha, widx, t, nu, ell = stencils
+    args = [vec(x), idx(tri), vec(nhat), vec(e1), vec(e2), real(area), idx(inv), idx(edges), idx(sten), real(alpha)]
+    args += [idx(wide), real(walpha), idx(widx), vec(t), vec(nu), real(ell)]
+    args += [wrap(np.asarray(fixed).view(np.uint8), wp.uint8)]
     count = np.zeros(f, dtype=np.int32)
     offset = np.zeros(f, dtype=np.int64)
     out = [np.zeros(0, dtype=np.int64), np.zeros((0, 3))]
 
     def launch(write):
-        outs = [_wrap(out[0], wp.int64), _wrap(out[1], wp.vec3d), _wrap(count, wp.int32)]
+        outs = [wrap(out[0], wp.int64), wrap(out[1], wp.vec3d), wrap(count, wp.int32)]
         run = lambda s: wp.launch(  # noqa: E731
             _triangle_kernel,
             dim=min(chunk, f - s),
-            inputs=[*args, s, _wrap(offset, wp.int64), write],
+            inputs=[*args, s, wrap(offset, wp.int64), write],
             outputs=outs,
             device=_DEVICE,
         )
@@ -333,10 +398,10 @@ def curvature(x, tri, start, node, coef, chunk: int) -> np.ndarray:
 
     f = len(tri)
     out = np.zeros((f, 3))
-    vec = lambda a: _wrap(np.ascontiguousarray(a, dtype=np.float64), wp.vec3d)  # noqa: E731
-    idx = lambda a: _wrap(np.ascontiguousarray(a, dtype=np.int64), wp.int64)  # noqa: E731
+    vec = lambda a: wrap(np.ascontiguousarray(a, dtype=np.float64), wp.vec3d)  # noqa: E731
+    idx = lambda a: wrap(np.ascontiguousarray(a, dtype=np.int64), wp.int64)  # noqa: E731
     args = [vec(x), idx(tri), idx(start), idx(node), vec(coef)]
-    res = _wrap(out, wp.vec3d)
+    res = wrap(out, wp.vec3d)
     run = lambda s: wp.launch(  # noqa: E731
         _curvature_kernel, dim=min(chunk, f - s), inputs=[*args, s], outputs=[res], device=_DEVICE
     )
@@ -344,7 +409,7 @@ def curvature(x, tri, start, node, coef, chunk: int) -> np.ndarray:
     return out
 
 
-def _wrap(a: np.ndarray, dtype) -> wp.array:
+def wrap(a: np.ndarray, dtype) -> wp.array:
     """A Warp view of the contiguous host array ``a`` (no copy)."""
     if not a.flags.c_contiguous:
         raise ValueError("plate kernels: a host array is not contiguous")

@@ -1,8 +1,11 @@
 """The plate-bending stencil of a triangle mesh (:func:`plate_operator`), built once from the rest geometry in float64:
 per triangle, the coefficients c_Tk of S_T = sum_k c_Tk (n_T . (x_k - x_T0)) (see :mod:`warpnet.core.terms.plate`).
 
-Everything is vectorised over edges and triangles, in chunks of ``CHUNK`` rows (a 1024^2 sheet in bounded memory,
-the chunks on every core: :mod:`warpnet.core.threads`).
+The per-element work runs in float64 Warp kernels on the CPU, in chunks of ``CHUNK`` edges or triangles on every
+core (:mod:`warpnet.core.terms.plate_edges`: the triangles' normals, the edges' frames, 1-ring stencils and slope
+fits; :mod:`warpnet.core.terms.plate_kernels`: the stencil assembly per triangle); the host sorts the edges out of
+the triangles (one stable argsort), makes every node's sorted neighbour list and handles the few edges the kernels
+leave to it (fits the normal equations cannot settle, and the widened stencils), vectorised.
 The weighted least-squares fits of the edge slopes are solved by their normal equations on coordinates scaled by
 the edge length (a vectorised Cholesky factorisation of the 6 x 6 or 3 x 3 Gram matrix, whose conditioning is then
 that of the stencil's shape, not of its size); a fit that this cannot settle to rounding (its estimated condition
@@ -14,8 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..threads import thread_map
-from . import plate_kernels
+from . import plate_edges, plate_kernels
 from .sheet_term import material_frame
 
 SLOPE_BOUND = 4.0
@@ -56,58 +58,39 @@ def plate_operator(positions, triangles, directions, fixed=None):
         whose stencil has a free node).
     """
     x = np.ascontiguousarray(positions, dtype=np.float64)  # np.take copies a strided array at every call
-    tri = np.asarray(triangles, dtype=np.int64)
+    tri = np.ascontiguousarray(triangles, dtype=np.int64)
     n, f = len(x), len(tri)
-    fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
-    x0 = _rows(x, tri[:, 0])
-    nrm = np.cross(_rows(x, tri[:, 1]) - x0, _rows(x, tri[:, 2]) - x0)
-    area2 = np.linalg.norm(nrm, axis=1)
+    fixed = np.zeros(n, dtype=bool) if fixed is None else np.ascontiguousarray(fixed, dtype=bool)
+    nhat, area2 = plate_edges.triangle_normals(x, tri, CHUNK)
     bad = np.flatnonzero(area2 <= 1e-300)
     if len(bad):
         raise ValueError(f"triangles[{bad[0]}] = {tri[bad[0]].tolist()}: zero area")
-    nhat = nrm / area2[:, None]
-    # edges of slot i (opposite vertex i): from v_{i+1} to v_{i+2}
-    ends = np.stack([tri[:, [1, 2]], tri[:, [2, 0]], tri[:, [0, 1]]], axis=1)  # (f, 3, 2)
-    und = np.sort(ends.reshape(-1, 2), axis=1)
-    key, inv = np.unique(und[:, 0] * n + und[:, 1], return_inverse=True)  # the edges sorted by (a, b)
-    edges = np.column_stack([key // n, key % n])
-    inv = inv.reshape(f, 3)
-    _check_manifold(ends, edges, inv)
-    ne = len(edges)
-    # edge frames: t along (a -> b), N the mean normal of the adjacent triangles, nu = N x t
-    a, b = edges[:, 0], edges[:, 1]
-    t = _rows(x, b) - _rows(x, a)
-    ell = np.linalg.norm(t, axis=1)
-    t /= ell[:, None]
-    en = _scatter_rows(inv.reshape(-1), np.repeat(nhat, 3, axis=0), ne)
-    en /= np.linalg.norm(en, axis=1, keepdims=True)
-    nu = np.cross(en, t)
-    nu /= np.linalg.norm(nu, axis=1, keepdims=True)
-    # stencils: 1-rings of a and b, padded with -1
-    sten, ring = _edge_stencils(edges, n)
-    held = (fixed[a] & fixed[b])[:, None] & (sten >= 0)
-    held &= fixed[np.maximum(sten, 0)]
-    alpha = np.zeros(sten.shape)  # (ne, K): dw/dnu at the midpoint
-    singular = np.zeros(ne, dtype=bool)
-
-    def fit(s):  # the edges s, s + 1, ... (their slope weights into alpha and singular)
-        c = slice(s, s + CHUNK)
-        alpha[c], singular[c] = _normal_slope_weights(x, edges[c], sten[c], t[c], nu[c], ell[c], held[c])
-
-    if ne:  # the first chunk alone: the kernels are compiled or loaded once, before the threads launch them
-        fit(0)
-    thread_map(fit, range(CHUNK, ne, CHUNK))
+    edges, inv, faces = _edge_list(tri, n)  # the edges sorted by (a, b), each slot's edge, each edge's triangles
+    rings = _rings(edges, n)
+    # edge frames (t along a -> b, N the mean normal of the adjacent triangles, nu = N x t) and the 1-ring
+    # stencils of a and b, their slope fits; a fit the normal equations cannot settle is done here by SVD
+    t, nu, ell, size = plate_edges.edge_frames(x, nhat, edges, faces, *rings, CHUNK)
+    width = int(size.max()) if len(edges) else 1
+    constants = (SV_RATIO, RCOND, COND_MAX, SLOPE_BOUND)
+    sten, alpha, status = plate_edges.edge_fits(x, edges, rings, (t, nu, ell), fixed, width, constants, CHUNK)
     # an ill-conditioned fit (a free edge's one-sided stencil whose inner nodes lie at nearly one distance from it)
-    # has weights far above a regular one's; widen it too (docs/cloth_model.md, "Free edges")
-    singular |= (ell * np.abs(alpha).sum(axis=1) > SLOPE_BOUND) & (held.sum(axis=1) < 3)
-    if singular.any():  # too few nodes around (a corner) or ill-conditioned: widen to the 1-rings of their nodes
-        sten, alpha = _widen(x, edges, sten, alpha, ring, singular, t, nu, ell)
+    # has weights far above a regular one's (status 1); widen it too (docs/cloth_model.md, "Free edges")
+    singular = status == 1
+    rest = np.flatnonzero(status == 2)
+    if len(rest):
+        held = (fixed[edges[rest, 0]] & fixed[edges[rest, 1]])[:, None] & (sten[rest] >= 0)
+        held &= fixed[np.maximum(sten[rest], 0)]
+        a_r, s_r = _normal_slope_weights(x, edges[rest], sten[rest], t[rest], nu[rest], ell[rest], held)
+        s_r |= (ell[rest] * np.abs(a_r).sum(axis=1) > SLOPE_BOUND) & (held.sum(axis=1) < 3)
+        alpha[rest], singular[rest] = a_r, s_r
+    # too few nodes around (a corner) or ill-conditioned: widen to the 1-rings of their nodes
+    wide = _widen(x, edges, sten, rings, singular, t, nu, ell)
     # material frame of each triangle
     e1, e2 = material_frame(np.asarray(directions, dtype=np.float64).reshape(f, 3), nhat)
     area = 0.5 * area2
     frames = (nhat, e1, e2, area)
     start, unode, coef, kept = plate_kernels.triangle_stencils(
-        x, tri, frames, inv, (edges, sten, alpha, t, nu, ell), fixed, CHUNK
+        x, tri, frames, inv, (edges, sten, alpha, *wide, t, nu, ell), fixed, CHUNK
     )
     return start, unode, coef, area[kept], kept
 
@@ -117,25 +100,56 @@ def _rows(a: np.ndarray, idx) -> np.ndarray:
     return np.take(a, idx, axis=0)
 
 
-def _scatter_rows(idx: np.ndarray, val: np.ndarray, size: int) -> np.ndarray:
-    """The rows of ``val`` (k, c) summed into (size, c) at ``idx`` (k,), in the order of ``idx``."""
-    return np.stack([np.bincount(idx, weights=val[:, j], minlength=size) for j in range(val.shape[1])], axis=1)
-
-
-def _check_manifold(ends, edges, inv) -> None:
-    """Every edge has one or two triangles, and two triangles cross it in opposite directions."""
-    flat_inv = inv.reshape(-1)
-    count = np.bincount(flat_inv, minlength=len(edges))
+def _edge_list(tri: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(edges (ne, 2) sorted by (a, b), a < b; the edge of each triangle slot (f, 3); each edge's two triangles in
+    triangle order (ne, 2), -1 where it has one) of the triangles ``tri`` (slot i: the edge from v_{i+1} to v_{i+2},
+    opposite vertex i); a ValueError names an edge of more than two triangles, or of two wound the same way."""
+    f = len(tri)
+    p, q = tri[:, [1, 2, 0]], tri[:, [2, 0, 1]]
+    lo, hi = np.minimum(p, q).reshape(-1), np.maximum(p, q).reshape(-1)
+    key = lo * n + hi
+    order = np.argsort(key, kind="stable")  # a slot's triangle order kept within an edge
+    key = key[order]
+    first = np.ones(len(key), dtype=bool)
+    first[1:] = key[1:] != key[:-1]
+    head = np.flatnonzero(first)
+    inv = np.empty(3 * f, dtype=np.int64)
+    inv[order] = np.cumsum(first, dtype=np.int64) - 1
+    h = order[head]
+    edges = np.column_stack([lo[h], hi[h]])
+    count = np.diff(np.append(head, len(key)))
     over = np.flatnonzero(count > 2)
     if len(over):
         raise ValueError(f"edge {edges[over[0]].tolist()}: shared by {count[over[0]]} triangles (non-manifold)")
-    forward = (ends.reshape(-1, 2)[:, 0] < ends.reshape(-1, 2)[:, 1]).astype(np.int64)
-    fwd = np.bincount(flat_inv, weights=forward, minlength=len(edges))
-    bad = np.flatnonzero((count == 2) & (fwd != 1))
+    faces = np.full((len(head), 2), -1, dtype=np.int64)
+    faces[:, 0] = h // 3
+    two = np.flatnonzero(count == 2)
+    h2 = order[head[two] + 1]
+    faces[two, 1] = h2 // 3
+    forward = (p < q).reshape(-1)
+    bad = np.flatnonzero(forward[h[two]] == forward[h2])  # two triangles cross an edge in opposite directions
     if len(bad):
         raise ValueError(
-            f"edge {edges[bad[0]].tolist()}: its two triangles are wound the same way (orient the mesh consistently)"
+            f"edge {edges[two[bad[0]]].tolist()}: its two triangles are wound the same way (orient the mesh "
+            "consistently)"
         )
+    return edges, inv.reshape(f, 3), faces
+
+
+def _rings(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbours of every node, ascending, as CSR (start (n + 1,), nodes), of ``edges`` sorted by (a, b): node
+    i's lower neighbours (the a of the edges (a, i), ascending), then its upper ones (the b of the edges (i, b))."""
+    a, b = edges[:, 0], edges[:, 1]
+    below, above = np.bincount(b, minlength=n), np.bincount(a, minlength=n)
+    start = np.concatenate([[0], np.cumsum(below + above)])
+    ring = np.empty(int(start[-1]), dtype=np.int64)
+    by_b = np.argsort(b, kind="stable")  # within one b, the a ascending (the edges are sorted by a)
+    bs = b[by_b]
+    first_b = np.concatenate([[0], np.cumsum(below)])
+    ring[start[bs] + np.arange(len(bs)) - first_b[bs]] = a[by_b]
+    first_a = np.concatenate([[0], np.cumsum(above)])
+    ring[start[a] + below[a] + np.arange(len(a)) - first_a[a]] = b
+    return start, ring
 
 
 def _row_union(cand: np.ndarray, descending: bool) -> np.ndarray:
@@ -282,18 +296,23 @@ def _inverse_rows(low: list) -> list:
     return [[sum(m[k][i] * m[k][j] for k in range(i, c)) for j in range(i + 1)] for i in range(c)]
 
 
-def _widen(x, edges, sten, alpha, ring, singular, t, nu, ell):
-    """Recompute the slope weights of the ``singular`` edges over the 1-rings of their stencil nodes."""
+def _widen(x, edges, sten, rings, singular, t, nu, ell):
+    """The widened stencils of the ``singular`` edges, the union of the 1-rings of their stencil nodes (ascending,
+    padded with -1), their slope weights and the row of every edge in them (-1: not widened)."""
     rows = np.flatnonzero(singular)
+    where = np.full(len(edges), -1, dtype=np.int64)
+    if not len(rows):
+        return np.full((1, 1), -1, dtype=np.int64), np.zeros((1, 1)), where
+    start, ring = rings
     s = sten[rows]
-    around = np.where(s[:, :, None] >= 0, ring[np.maximum(s, 0)], -1).reshape(len(rows), -1)
+    nodes = np.unique(s[s >= 0])
+    deg = np.diff(start)[nodes]
+    col = np.arange(int(deg.max()))
+    has = col[None, :] < deg[:, None]
+    pad = np.full(has.shape, -1, dtype=np.int64)  # the neighbours of each stencil node
+    pad[has] = ring[(start[nodes][:, None] + col[None, :])[has]]
+    around = np.where(s[:, :, None] >= 0, pad[np.searchsorted(nodes, np.maximum(s, 0))], -1).reshape(len(rows), -1)
     sub = _row_union(np.concatenate([s, around], axis=1), descending=False)
-    width = max(sten.shape[1], sub.shape[1])
-    sten2 = np.full((len(sten), width), -1, dtype=np.int64)
-    sten2[:, : sten.shape[1]] = sten
-    alpha2 = np.zeros((len(sten), width))
-    alpha2[:, : sten.shape[1]] = alpha
-    sub = np.pad(sub, ((0, 0), (0, width - sub.shape[1])), constant_values=-1)
     a_sub, _ = _normal_slope_weights(x, edges[rows], sub, t[rows], nu[rows], ell[rows], np.zeros(sub.shape, bool))
-    sten2[rows], alpha2[rows] = sub, a_sub
-    return sten2, alpha2
+    where[rows] = np.arange(len(rows))
+    return sub, a_sub, where
