@@ -12,7 +12,8 @@ import sheet_reference as ref
 import warpnet
 import warpnet.core.terms.plate_operator as po
 import warpnet.core.terms.row_kernels as rk
-from warpnet.cloth.mesh import sphere_mesh
+from warpnet.cloth import mesh_io
+from warpnet.cloth.mesh import sphere_mesh, triangle_areas
 from warpnet.cloth.mesh import triangles as split_triangles
 from warpnet.core.terms.membrane import Membrane
 from warpnet.core.terms.plate import PlateBending
@@ -175,6 +176,32 @@ def test_edge_list_and_rings_equal_the_per_triangle_loop():
         po._edge_list(np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]), 5)
     with pytest.raises(ValueError, match=r"edge \[0, 1\]: its two triangles are wound the same way"):
         po._edge_list(np.array([[0, 1, 2], [0, 1, 3]]), 4)
+
+
+def test_mesh_welding_and_edges_equal_numpy_unique():
+    """from_mesh's welding groups (first occurrence, group of every vertex) and edges (sorted by (B, E)) with their
+    areas, against np.unique on rows, on a shuffled irregular mesh whose vertices are all repeated once."""
+    _, x, tri, _ = MESHES[1]
+    rng = np.random.default_rng(8)
+    twice = np.concatenate([x, x + 1e-13])  # within the welding distance
+    order = rng.permutation(len(twice))
+    verts = twice[order]
+    where = np.argsort(order)  # the row of each of the doubled vertices in ``verts``
+    faces = np.where(rng.random(tri.shape) < 0.5, where[tri], where[tri + len(x)])
+    key = np.round(verts / (1e-9 * float(np.ptp(verts, axis=0).max())))
+    first, inverse = mesh_io._unique_rows(key)
+    _, want_first, want_inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    assert np.array_equal(first, want_first) and np.array_equal(inverse, want_inverse.reshape(-1))
+    net = mesh_io.from_triangles(verts, faces, True, "arrays", False)
+    assert net.node_count == len(x)
+    pairs = np.sort(np.concatenate([net.faces[:, [0, 1]], net.faces[:, [1, 2]], net.faces[:, [2, 0]]]), axis=1)
+    edges, inv = np.unique(pairs, axis=0, return_inverse=True)
+    assert np.array_equal(net.edges, edges)
+    a_e = np.zeros(len(edges))
+    np.add.at(a_e, inv.reshape(-1), np.tile(triangle_areas(net.positions, net.faces), 3))
+    assert np.array_equal(
+        net.edge_weight, a_e / np.linalg.norm(net.positions[edges[:, 1]] - net.positions[edges[:, 0]], axis=1) ** 2
+    )
 
 
 # -- elbows, per node ------------------------------------------------------------------------------------------------

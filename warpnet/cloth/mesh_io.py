@@ -173,8 +173,7 @@ def from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str, 
     vertex_index = np.arange(len(verts), dtype=np.int64)  # source vertex -> node, composed through each renumbering
     if len(verts) and weld:
         scale = max(float(np.ptp(verts, axis=0).max()), 1e-300)
-        key = np.round(verts / (1e-9 * scale))
-        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        first, inverse = _unique_rows(np.round(verts / (1e-9 * scale)))
         order = np.argsort(first)  # keep the vertices in the order of their first occurrence
         rank = np.empty_like(order)
         rank[order] = np.arange(len(order))
@@ -183,7 +182,9 @@ def from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str, 
     tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
     if len(tris) == 0:
         raise ValueError(f"{label}: the mesh has no (non-degenerate) triangle")
-    used = np.unique(tris)
+    used = np.zeros(len(verts), dtype=bool)
+    used[tris.reshape(-1)] = True
+    used = np.flatnonzero(used)
     remap = np.full(len(verts), -1)
     remap[used] = np.arange(len(used))
     verts, tris = verts[used], remap[tris]
@@ -200,10 +201,11 @@ def from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str, 
     if len(flat):
         src = int(np.flatnonzero(vertex_index == flat[0])[0])  # name the source's vertex, not the renumbered node
         raise ValueError(f"{label}: vertex {src} touches only zero-area triangles (a free node needs a mass)")
-    pairs = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
-    edges, inv = np.unique(pairs, axis=0, return_inverse=True)
-    a_e = np.zeros(len(edges))
-    np.add.at(a_e, inv.reshape(-1), np.tile(area_t, 3))
+    p, q = tris.T.reshape(-1), np.roll(tris, -1, axis=1).T.reshape(-1)  # the sides (0, 1), (1, 2), (2, 0)
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    key, inv = np.unique(lo * len(verts) + hi, return_inverse=True)  # the edges sorted by (B, E)
+    edges = np.column_stack([key // len(verts), key % len(verts)])
+    a_e = np.bincount(inv, weights=np.tile(area_t, 3), minlength=len(edges))
     weight = a_e / edge_lengths(verts, edges) ** 2
     return ClothNetwork(
         positions=verts,
@@ -213,6 +215,18 @@ def from_triangles(verts: np.ndarray, tris: np.ndarray, weld: bool, label: str, 
         edge_weight=weight,
         meta=dict(builder="mesh", source=label, reordered=bool(reorder), vertex_index=vertex_index),
     )
+
+
+def _unique_rows(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the first row of each distinct row of ``key`` (n, k), the index of each row's group): one stable lexsort
+    (``np.unique(axis=0)`` sorts the rows as opaque records, ~10x slower)."""
+    order = np.lexsort(key.T[::-1])
+    k = key[order]
+    new = np.ones(len(k), dtype=bool)
+    new[1:] = (k[1:] != k[:-1]).any(axis=1)
+    inverse = np.empty(len(k), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return order[new], inverse
 
 
 def written_sources(net: ClothNetwork) -> tuple[list[SourceMesh], np.ndarray | None]:
