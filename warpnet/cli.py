@@ -114,9 +114,10 @@ def _add_sweep(sub, common) -> None:
     sw = sub.add_parser(
         "sweep",
         parents=[common],
-        help="run every combination of --set values, each variant as its own task",
+        help="run every combination of --set values; a cloth scene's material variants as one batch",
         description="Sweep a scene's parameters (see warpnet.sweep): every combination of the --set "
-        "values is one variant with its own output folder; summary.csv/json list them.",
+        "values is one variant with its own output folder; summary.csv/json list them. The variants of a cloth "
+        "scene that differ only in material.* keys run as the worlds of one batched model (docs/batching.md).",
     )
     sw.add_argument("scene", help=f"{SPIN_UP}, a cloth scene (drape, curtain, hanging-cloth) or a .toml file")
     sw.add_argument(
@@ -139,6 +140,16 @@ def _add_sweep(sub, common) -> None:
         "--workers", type=_count(1), default=None, help="parallel variants on this machine (default: CPU cores)"
     )
     sw.add_argument("--device", default=None, help="Warp device of every variant (default: a GPU where there is one)")
+    sw.add_argument(
+        "--batch",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="run a cloth scene's variants that differ only in material.* keys as one batched model per group "
+        "(default); --no-batch runs every variant on its own",
+    )
+    sw.add_argument(
+        "--batch-size", type=_count(1), default=None, metavar="N", help="most variants in one batch (default 64)"
+    )
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -242,6 +253,8 @@ def _sweep(args) -> int:
             workers=args.workers,
             device=args.device,
             progress=not args.no_progress,
+            batch=args.batch,
+            **({} if args.batch_size is None else {"batch_size": args.batch_size}),
         )
     except (ModuleNotFoundError, ConnectionError) as exc:  # Ray missing, or no cluster at --address
         return _fail(_one_line(exc), 2)

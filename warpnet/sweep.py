@@ -1,9 +1,16 @@
-"""Parameter sweeps: every combination of ``--set key=v1,v2,...`` values is a variant, run as its own task.
+"""Parameter sweeps: every combination of ``--set key=v1,v2,...`` values is a variant; variants of a cloth scene
+that differ only in their material run together as the worlds of one batch, the others each as its own task.
 
 ``warpnet sweep SCENE --set key=v1,v2 [--set ...] [--address ...]`` (or :func:`run_sweep`). SCENE is the spin-up
 beam (keys: the arguments of :func:`~warpnet.run_spin_up`, e.g. ``segments``, ``dt``, ``omega``) or a cloth scene
 (keys: dotted scene keys such as ``material.stretch_stiffness`` or ``wind.velocity``, plus ``frames`` and
 ``resolution``). Every variant is checked before any runs; a bad key or value is an error naming it.
+
+Batches (``batch=True``, the default; :mod:`warpnet.sweep_batch`, docs/batching.md): the variants of a cloth scene
+that differ only in ``material.*`` keys are cut into batches of at most ``batch_size``, each one task advancing one
+batched model on one device and writing every variant's outputs as its own run would (on the CPU bit for bit the
+same). A batch the worlds cannot share (different substeps, smoothing weights or sheet terms), or one that fails,
+hands its variants back to run one by one. Each variant's ``path`` (summary, result) says how it ran.
 
 Where the variants run:
 
@@ -30,8 +37,6 @@ import itertools
 import json
 import os
 import re
-import signal
-import threading
 import time
 import traceback
 import warnings
@@ -39,9 +44,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .core.checks import device_of
-from .io.files import OutputFolder, write_text
-from .sweep_summary import RESULT, Summary, jsonable, read_result, scene_digest, seal
+from .core.checks import count, device_of
+from .io.files import OutputFolder
+from .sweep_batch import plan
+from .sweep_runners import BatchBars, Task, die_with, run_pool, run_ray  # noqa: F401 (die_with: this module's API)
+from .sweep_summary import RESULT, Summary, jsonable, read_result, scene_digest, write_result
 from .sweep_values import parse_assignment, parse_value  # noqa: F401 (parse_value is part of this module's API)
 
 SPIN_UP = "spin-up-beam"
@@ -49,6 +56,22 @@ SPIN_UP_KEYS = ("network", "constants", "segments", "dt", "duration", "sample_dt
 """Sweepable arguments of :func:`~warpnet.run_spin_up`."""
 SCENE_RUN_KEYS = ("frames", "resolution")
 """Sweepable run options of a cloth scene (besides its dotted TOML keys)."""
+SCENE_FIGURES = (
+    "frames",
+    "simulated_s",
+    "dt",
+    "substeps",
+    "nodes",
+    "max_speed",
+    "bbox_min",
+    "bbox_max",
+    "ms_per_frame",
+    "device",
+    "usd",
+)
+"""The key figures of a cloth variant, from :func:`~warpnet.scenes.run_scene`'s summary."""
+BATCH_SIZE = 64
+"""Most variants in one batch by default."""
 
 
 @dataclass
@@ -66,6 +89,10 @@ class Variant:
     figures: dict = field(default_factory=dict)
     """Key figures of the run (Y_min for the spin-up beam, max speed and bounding box for a cloth...)."""
     error: str | None = None
+    path: str = ""
+    """How it ran: "batch k" (one world of batch k) or "single"."""
+    note: str = ""
+    """The batch's size ("3 worlds"), or why the variant ran alone."""
 
     def __post_init__(self):
         if not self.name:
@@ -98,11 +125,11 @@ class SweepResult:
         return out
 
     def table(self) -> str:
-        lines = [f"{'variant':40s} {'status':8s} {'wall [s]':>9s}  figures / error"]
+        lines = [f"{'variant':40s} {'status':8s} {'path':20s} {'wall [s]':>9s}  figures / error"]
         for v in self.variants:
             info = v.error if v.error else ", ".join(f"{k}={_short(x)}" for k, x in v.figures.items())
             wall = f"{v.wall_s:9.2f}" if v.wall_s is not None else " " * 9
-            lines.append(f"{v.name[:40]:40s} {v.status:8s} {wall}  {info}")
+            lines.append(f"{v.name[:40]:40s} {v.status:8s} {v.path:20s} {wall}  {info}")
         c = self.counts()
         lines.append(
             f"{len(self.variants)} variants on {self.backend}: "
@@ -111,6 +138,12 @@ class SweepResult:
             + "".join(f", {k.replace('_', ' ')} {v:.1f} s" for k, v in self.backend_s.items())
             + f"; summary in {self.out_dir / 'summary.csv'}"
         )
+        ran = [v for v in self.variants if v.status != "skipped"]
+        batches = {v.path for v in ran if v.path.startswith("batch")}
+        alone = [v.note for v in ran if v.path == "single"]
+        if ran:
+            lines.append(f"{len(ran) - len(alone)} variants ran in {len(batches)} batches, {len(alone)} alone")
+        lines += [f"  alone ({alone.count(w)}): {w}" for w in dict.fromkeys(alone)]
         return "\n".join(lines)
 
 
@@ -155,14 +188,18 @@ def check_variants(scene: str, variants: Sequence[Variant]) -> None:
                     raise ValueError(f"unknown key {bad[0]!r} for {SPIN_UP} (sweepable: {', '.join(SPIN_UP_KEYS)})")
                 spin_up_settings(**v.params)  # every value checked as run_spin_up will, nothing run
             else:
-                sc, _ = _scene_and_options(scene, v.params)
+                from .scenes.run import prepare_run
+
+                sc, options = scene_and_options(scene, v.params)
                 if "resolution" in v.params and sc.network["builder"] != "grid":
                     raise ValueError("resolution: only for a grid network")
+                prepare_run(sc, **options)  # the run's own checks of its overrides, nothing run
         except ValueError as exc:
             raise ValueError(f"sweep variant {v.name}: {exc}") from None
 
 
-def _scene_and_options(scene: str, params: dict):
+def scene_and_options(scene: str, params: dict):
+    """(the variant's checked Scene, its run options ``frames`` / ``resolution``) for cloth scene ``scene``."""
     from . import scenes
 
     overrides = {k: v for k, v in params.items() if k not in SCENE_RUN_KEYS}
@@ -179,9 +216,11 @@ def _scene_and_options(scene: str, params: dict):
 
 
 # -- one variant (runs in a worker) ------------------------------------------------------------------------------
-def run_variant(scene: str, params: dict, out_dir: str, device: str | None = None) -> dict:
+def run_variant(
+    scene: str, params: dict, out_dir: str, device: str | None = None, path: str = "single", note: str = ""
+) -> dict:
     """Run one variant into ``out_dir`` and write its ``result.json``; never raises for a failing run: the
-    returned record says ``status="failed"`` and holds the error."""
+    returned record says ``status="failed"`` and holds the error. ``path``, ``note``: how it ran, as recorded."""
     import warp as wp
 
     wp.config.quiet = True
@@ -196,9 +235,8 @@ def run_variant(scene: str, params: dict, out_dir: str, device: str | None = Non
         record["error"] = f"{type(exc).__name__}: {exc}"
         record["traceback"] = traceback.format_exc(limit=8)
     record["wall_s"] = round(time.perf_counter() - t0, 4)
-    record["host"] = os.uname().nodename if hasattr(os, "uname") else ""
-    write_text(out / RESULT, seal(record), overwrite=True)
-    return record
+    record.update(path=path, note=note)
+    return write_result(out, record)
 
 
 def _run(scene: str, params: dict, out: Path, device) -> dict:
@@ -221,22 +259,13 @@ def _run(scene: str, params: dict, out: Path, device) -> dict:
         return figures
     from .scenes import run_scene
 
-    sc, options = _scene_and_options(scene, params)
-    s = run_scene(sc, out, device=device, progress=False, overwrite=True, **options)
-    keep = (
-        "frames",
-        "simulated_s",
-        "dt",
-        "substeps",
-        "nodes",
-        "max_speed",
-        "bbox_min",
-        "bbox_max",
-        "ms_per_frame",
-        "device",
-        "usd",
-    )
-    return {k: s[k] for k in keep if k in s}
+    sc, options = scene_and_options(scene, params)
+    return scene_figures(run_scene(sc, out, device=device, progress=False, overwrite=True, **options))
+
+
+def scene_figures(summary: dict) -> dict:
+    """The key figures (:data:`SCENE_FIGURES`) of a cloth scene run's summary."""
+    return {k: summary[k] for k in SCENE_FIGURES if k in summary}
 
 
 # -- the sweep ---------------------------------------------------------------------------------------------------
@@ -250,21 +279,29 @@ def run_sweep(
     device: str | None = None,
     progress: bool = True,
     on_variant: Callable[[Variant], None] | None = None,
+    batch: bool = True,
+    batch_size: int = BATCH_SIZE,
 ) -> SweepResult:
     """Run every variant of ``sets`` (``{"key": [v1, v2]}`` or ``["key=v1,v2", ...]``) of ``scene`` (module
     docstring). ``device`` pins every variant to a Warp device (default: a GPU per Ray task where the cluster has
-    GPUs, Warp's default device in a process pool). ``on_variant(v)`` is called as each variant finishes."""
+    GPUs, Warp's default device in a process pool). ``on_variant(v)`` is called as each variant finishes.
+    ``batch``: run the variants of a cloth scene that differ only in their material as batches of at most
+    ``batch_size`` worlds (module docstring); False runs every variant on its own."""
     t0 = time.perf_counter()
+    batch_size = count("batch_size", batch_size, minimum=1)
     variants = expand(sets)
     check_variants(scene, variants)
     if device is not None and address in (None, "local"):  # the workers run here: refuse a device it lacks now
         device_of(device)
     out = Path(out_dir)
     with OutputFolder(out):  # one sweep at a time in a folder; stale temporaries of a killed one are removed
-        return _sweep_into(out, scene, variants, address, workers, device, progress, on_variant, t0)
+        todo = _todo(out, scene, variants)
+        tasks = _tasks(scene, todo, batch, batch_size)
+        return _sweep_into(out, scene, variants, tasks, address, workers, device, progress, on_variant, t0)
 
 
-def _sweep_into(out: Path, scene, variants, address, workers, device, progress, on_variant, t0) -> SweepResult:
+def _todo(out: Path, scene: str, variants: list[Variant]) -> list[Variant]:
+    """The variants still to run; those an earlier sweep finished marked skipped, with its figures."""
     # Finished variants are found by their parameters, whatever folder an earlier sweep gave them (adding a value
     # to a --set renumbers the variants).
     earlier, untrusted = {}, {}
@@ -280,13 +317,14 @@ def _sweep_into(out: Path, scene, variants, address, workers, device, progress, 
         name, done = earlier.get(_key(v.params), (None, None))
         if done is not None and done["status"] == "ok":
             v.name, v.status, v.wall_s, v.figures = name, "skipped", done["wall_s"], done["figures"]
+            v.path, v.note = str(done.get("path") or "single"), str(done.get("note") or "")
             continue
         if name is not None:
             v.name = name  # a failed or interrupted variant runs again in its own folder
         elif v.name in untrusted:  # its own folder, with a result that cannot be trusted: run it again there
             warnings.warn(
                 f"sweep: {out / v.name / RESULT}: not trusted ({untrusted.pop(v.name)}); variant {v.name} runs again",
-                stacklevel=3,
+                stacklevel=4,
             )
         else:
             base, k = v.name, 1
@@ -295,15 +333,43 @@ def _sweep_into(out: Path, scene, variants, address, workers, device, progress, 
                 v.name = f"{base}-{k}"
         todo.append(v)
     for name, why in untrusted.items():  # folders of no variant of this sweep: left as they are
-        warnings.warn(f"sweep: {out / name / RESULT}: not trusted ({why}); ignored", stacklevel=3)
+        warnings.warn(f"sweep: {out / name / RESULT}: not trusted ({why}); ignored", stacklevel=4)
+    return todo
+
+
+def _tasks(scene: str, todo: list[Variant], batch: bool, batch_size: int) -> list[Task]:
+    """The variants to run as tasks: batches where they can be (module docstring), single variants otherwise."""
+    if scene == SPIN_UP or not batch:
+        why = "the spin-up beam is not batched" if scene == SPIN_UP else "batching off"
+        singles, batches = [(v, why) for v in todo], []
+    else:
+        batches, singles = plan(todo, batch_size)
+    tasks = [_batch_task(members, k) for k, members in enumerate(batches)]
+    return tasks + [_single_task(v, why) for v, why in singles]
+
+
+def _batch_task(members: list[Variant], k: int, split: str = "") -> Task:
+    t = Task(members, batch=k, note=f"{len(members)} worlds" + (f"; split from {split}" if split else ""))
+    for v in members:
+        v.path, v.note = t.path, t.note
+    return t
+
+
+def _single_task(v: Variant, why: str) -> Task:
+    v.path, v.note = "single", why
+    return Task([v], note=why)
+
+
+def _sweep_into(out: Path, scene, variants, tasks, address, workers, device, progress, on_variant, t0) -> SweepResult:
     backend = "process pool" if address is None else f"Ray ({address})"
     summary = Summary(out, scene, variants, backend)
     summary.write()
-    bar = None
-    if progress and todo:
+    bar = batch_bars = None
+    if progress and tasks:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), desc="sweep", unit="variant", dynamic_ncols=True)
+        bar = tqdm(total=sum(len(t.variants) for t in tasks), desc="sweep", unit="variant", dynamic_ncols=True)
+        batch_bars = BatchBars()
 
     def finished(v: Variant, rec: dict) -> None:
         v.status, v.wall_s = rec.get("status", "failed"), rec.get("wall_s")
@@ -317,88 +383,52 @@ def _sweep_into(out: Path, scene, variants, address, workers, device, progress, 
         if on_variant is not None:
             on_variant(v)
 
+    batches = [sum(t.batch is not None for t in tasks)]  # the next batch's number
+
+    def done(task: Task, result: dict) -> list[Task]:
+        if task.batch is None:
+            finished(task.variants[0], result if "lost" not in result else dict(status="failed", error=result["lost"]))
+            return []
+        if batch_bars is not None:
+            batch_bars.close(task.path)
+        if "records" in result:
+            for v, rec in zip(task.variants, result["records"], strict=True):
+                finished(v, rec)
+            return []
+        if "lost" in result:  # the worker died: the batch's variants failed with it
+            for v in task.variants:
+                finished(v, dict(status="failed", error=result["lost"]))
+            return []
+        # refused or failed as a batch: the variants that can share one as new batches, the others alone
+        groups = [g for g in result.get("groups") or [] if len(g) > 1]
+        if len(groups) == 1 and len(groups[0]) == len(task.variants):
+            groups = []  # the batch was refused for what every pair of its worlds shares: none batches
+        why = f"{task.path} {result['fallback']}"
+        again = []
+        for g in groups:
+            again.append(_batch_task([task.variants[k] for k in g], batches[0], why))
+            batches[0] += 1
+        grouped = {k for g in groups for k in g}
+        again += [_single_task(v, why) for k, v in enumerate(task.variants) if k not in grouped]
+        if bar is not None:
+            alone = len(task.variants) - len(grouped)
+            how = [f"{len(groups)} smaller batches"] * bool(groups) + [f"{alone} alone"] * bool(alone)
+            bar.write(f"sweep: {why}; its variants run as {' and '.join(how)}")
+        summary.write()
+        return again
+
     spent = {}
     try:
-        if todo:
-            runner = _run_pool if address is None else _run_ray
-            runner(scene, todo, out, finished, address=address, workers=workers, device=device, spent=spent)
+        if tasks:
+            runner = run_pool if address is None else run_ray
+            kw = dict(address=address, workers=workers, device=device, spent=spent, bars=batch_bars)
+            runner(scene, tasks, out, done, **kw)
     finally:
         if bar is not None:
             bar.close()
     result = SweepResult(scene, out, variants, backend, time.perf_counter() - t0, spent)
     summary.write(result.wall_s, spent)
     return result
-
-
-def _run_pool(scene, todo, out, finished, *, address, workers, device, spent) -> None:
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    n = max(1, min(len(todo), workers or os.cpu_count() or 1))
-    # spawn: a fresh interpreter per worker (a forked Warp or CUDA context is not safe to use)
-    pool = ProcessPoolExecutor(
-        max_workers=n, mp_context=mp.get_context("spawn"), initializer=die_with, initargs=(os.getpid(),)
-    )
-    with pool:
-        futures = {pool.submit(run_variant, scene, v.params, str(out / v.name), device): v for v in todo}
-        for fut in as_completed(futures):
-            v = futures[fut]
-            try:
-                rec = fut.result()
-            except Exception as exc:  # the worker died (out of memory, a crash in native code)
-                rec = dict(status="failed", error=f"worker lost: {type(exc).__name__}: {exc}")
-            finished(v, rec)
-
-
-def die_with(parent: int, poll: float = 0.2) -> None:
-    """In a worker process: end it when its parent ``parent`` is gone (a sweep killed with ``kill -9`` cannot stop
-    its pool): SIGTERM first, which a variant's :class:`~warpnet.io.files.OutputFolder` turns into a clean exit
-    (temporaries removed, folder unlocked), then ``os._exit`` after 30 s if that did not end it."""
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(poll)
-        os.kill(os.getpid(), signal.SIGTERM)
-        time.sleep(30.0)
-        os._exit(128 + signal.SIGTERM)
-
-    threading.Thread(target=watch, name="warpnet-die-with-parent", daemon=True).start()
-
-
-def _run_ray(scene, todo, out, finished, *, address, workers, device, spent) -> None:
-    try:
-        import ray
-    except ModuleNotFoundError:
-        raise ModuleNotFoundError(
-            f'--address {address}: Ray is not installed; pip install "warpnet[distributed]"'
-            " (or leave out --address for a local process pool)"
-        ) from None
-    started = not ray.is_initialized()
-    if started:
-        t0 = time.perf_counter()
-        if address == "local":
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(address=address, log_to_driver=False)
-        spent["ray_start"] = round(time.perf_counter() - t0, 3)
-    try:
-        gpus = ray.cluster_resources().get("GPU", 0) > 0 and device in (None, "cuda", "cuda:0")
-        task = ray.remote(run_variant).options(num_cpus=1, num_gpus=1 if gpus else 0, max_retries=0)
-        dev = "cuda:0" if gpus else (device or "cpu")  # Ray makes the task's own GPU the visible cuda:0
-        pending = {task.remote(scene, v.params, str((out / v.name).resolve()), dev): v for v in todo}
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            v = pending.pop(ready[0])
-            try:
-                rec = ray.get(ready[0])
-            except Exception as exc:  # the task's worker died, or the cluster lost it
-                rec = dict(status="failed", error=f"Ray task lost: {type(exc).__name__}: {exc}")
-            finished(v, rec)
-    finally:
-        if started:
-            t0 = time.perf_counter()
-            ray.shutdown()
-            spent["ray_stop"] = round(time.perf_counter() - t0, 3)
 
 
 # -- bookkeeping -------------------------------------------------------------------------------------------------

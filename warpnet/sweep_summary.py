@@ -2,7 +2,8 @@
 summary, ``summary.csv`` and ``summary.json``, rewritten whole as variants finish.
 
 A result record holds ``schema`` (:data:`RESULT_SCHEMA`), the scene's ``scene_sha256`` (its file's bytes; None for
-the spin-up beam), ``params``, ``status`` ("ok" or "failed"), ``figures``, ``error``, ``wall_s``, ``host`` and
+the spin-up beam), ``params``, ``status`` ("ok" or "failed"), ``figures``, ``error``, ``wall_s``, ``path`` (how the
+variant ran: "single" or "batch k"), ``note`` (the batch's size, or why the variant ran alone), ``host`` and
 ``sha256``, the digest of everything else in canonical JSON. :func:`read_result` trusts a record only if it parses,
 has this schema and these types, its digest matches (not edited, not truncated) and it was made from the same scene
 file; otherwise it says why, and the sweep runs that variant again.
@@ -15,6 +16,7 @@ import hashlib
 import io
 import json
 import math
+import os
 from pathlib import Path
 from typing import Protocol
 
@@ -54,10 +56,11 @@ class Summary:
         buf = io.StringIO()
         w = csv.writer(buf)
         named = [f"result.{k}" if k in params else k for k in figures]  # a figure may share a swept key's name
-        w.writerow(["variant", "status", "wall_s", *params, *named, "error"])
+        w.writerow(["variant", "status", "path", "note", "wall_s", *params, *named, "error"])
         for r in records:
             cells = [r["params"].get(k) for k in params] + [r["figures"].get(k) for k in figures]
-            w.writerow([r["name"], r["status"], r["wall_s"], *map(_cell, cells), r["error"] or ""])
+            how = [r.get("path", ""), r.get("note", "")]
+            w.writerow([r["name"], r["status"], *how, r["wall_s"], *map(_cell, cells), r["error"] or ""])
         write_text(self.out / "summary.csv", buf.getvalue(), overwrite=True)
 
 
@@ -101,6 +104,14 @@ def seal(record: dict) -> str:
     record = json.loads(json.dumps({"schema": RESULT_SCHEMA, **record}, default=jsonable))  # canonical values
     record["sha256"] = _digest(record)
     return json.dumps(record, indent=1)
+
+
+def write_result(out_dir: str | os.PathLike, record: dict) -> dict:
+    """Write ``record`` (the host added) as the sealed ``result.json`` of the variant folder ``out_dir`` (temporary
+    name, then rename); returns the record."""
+    record["host"] = os.uname().nodename if hasattr(os, "uname") else ""
+    write_text(Path(out_dir) / RESULT, seal(record), overwrite=True)
+    return record
 
 
 _TYPES = {

@@ -44,6 +44,22 @@ def run_scene(
     under temporary names and renamed, inside a locked :class:`~warpnet.io.files.OutputFolder`, and its path must
     stay inside ``out_dir``.
     """
+    sc, n_frames, start = prepare_run(scene, resolution=resolution, frames=frames, start_frame=start_frame)
+    where = "device" if device is not None else f"{sc.source}: [integrator].device"
+    device = device_of(device if device is not None else sc.integrator["device"], where)
+    with OutputFolder(out_dir) as folder:
+        return _run(sc, n_frames, device, output_paths(sc, folder.path), progress, frames_callback, overwrite, start)
+
+
+def prepare_run(
+    scene: Scene | str | os.PathLike,
+    *,
+    resolution: int | None = None,
+    frames: int | None = None,
+    start_frame: float | None = None,
+) -> tuple[Scene, int, float]:
+    """(scene, frames, start time code) of a run of ``scene`` with :func:`run_scene`'s overrides applied and
+    checked (the source stage's fps, the grid resolution and its substeps, the frame count, frame 0's time code)."""
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     source_start, source_fps = source_timing(sc)
     if source_fps is not None and "fps" not in sc.data.get("run", {}):
@@ -61,18 +77,21 @@ def run_scene(
             over["integrator.substeps"] = math.ceil(sc.integrator["substeps"] * (resolution - 1) / old)
         sc = sc.with_overrides(over)
     n_frames = sc.frames if frames is None else count("frames", frames, minimum=1, maximum=MAX_FRAMES)
-    where = "device" if device is not None else f"{sc.source}: [integrator].device"
-    device = device_of(device if device is not None else sc.integrator["device"], where)
-    with OutputFolder(out_dir) as folder:
-        paths = {}
-        for key in (*sc.output["format"], "override"):
-            if sc.output.get(key):
-                try:
-                    paths[key] = inside(folder.path, sc.output[key], f"{sc.source}: [output].{key}")
-                except ValueError as exc:
-                    raise SceneError(str(exc)) from None
-                paths[key].parent.mkdir(parents=True, exist_ok=True)
-        return _run(sc, n_frames, device, paths, progress, frames_callback, overwrite, start)
+    return sc, n_frames, start
+
+
+def output_paths(sc: Scene, folder: Path) -> dict:
+    """The output files of ``sc`` by [output] key (its formats, "override") inside the locked ``folder``, their
+    parent folders made."""
+    paths = {}
+    for key in (*sc.output["format"], "override"):
+        if sc.output.get(key):
+            try:
+                paths[key] = inside(folder, sc.output[key], f"{sc.source}: [output].{key}")
+            except ValueError as exc:
+                raise SceneError(str(exc)) from None
+            paths[key].parent.mkdir(parents=True, exist_ok=True)
+    return paths
 
 
 def source_timing(sc: Scene) -> tuple[float | None, float | None]:
@@ -95,22 +114,26 @@ def source_timing(sc: Scene) -> tuple[float | None, float | None]:
     return start, fps
 
 
-def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callback, overwrite, start: float) -> dict:
+def make_exporters(sc: Scene, built, n_frames: int, start: float, paths: dict, overwrite: bool):
+    """The :class:`~warpnet.io.export.Exporters` of ``sc``'s [output].format for the built scene ``built``."""
     from ..io.export import Exporters
 
-    built = sc.build(device)
-    model, sim = built.model, built.sim
     run = RunOutput(sc, built, n_frames, start, paths, overwrite)
     made = []
     try:
         for name in sc.output["format"]:  # in the order given: a later one is not published if an earlier fails
             made += FORMATS[name].make(run, paths[name])
-        exporters = Exporters(made)
+        return Exporters(made)
     except BaseException:
         for ex in made:
             ex.abort()
         raise
 
+
+def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callback, overwrite, start: float) -> dict:
+    built = sc.build(device)
+    model, sim = built.model, built.sim
+    exporters = make_exporters(sc, built, n_frames, start, paths, overwrite)
     t0 = time.perf_counter()
     with exporters:  # closed in order after the last frame; aborted (temporaries removed) if anything raises
 
@@ -122,8 +145,13 @@ def _run(sc: Scene, n_frames: int, device, paths: dict, progress, frames_callbac
         exporters.write_state(model, sim.state, time=sim.time)
         sim.run(n_frames, on_frame, progress=progress)
     wall = time.perf_counter() - t0
-    x = sim.state.positions.numpy()
-    v = sim.state.velocities.numpy()
+    x, v = sim.state.positions.numpy(), sim.state.velocities.numpy()
+    return run_summary(sc, model, sim, x, v, n_frames, start, paths, wall)
+
+
+def run_summary(sc: Scene, model, sim, x: np.ndarray, v: np.ndarray, n_frames: int, start, paths, wall) -> dict:
+    """The summary dict of a run of ``sc`` on ``model`` advanced by ``sim`` (its clock, dt and substeps), ending at
+    positions ``x`` and velocities ``v``, its outputs at ``paths``, in ``wall`` seconds."""
     written = {name: str(paths[name].absolute()) if name in paths else None for name in FORMATS}
     return dict(
         scene=sc.name,
