@@ -1,5 +1,6 @@
 """Parameter sweeps (warpnet.sweep): parsing, a real local Ray instance running four variants of which one fails,
-reruns that skip finished variants, the process-pool default and the command line."""
+reruns that skip finished variants, the process-pool default and the command line; a batch of cloth variants on Ray
+(the batches themselves: tests/test_sweep_batch.py)."""
 
 import csv
 import json
@@ -221,3 +222,22 @@ def test_pool_workers_end_with_a_killed_sweep(tmp_path):
     assert not [p.name for p in lock.parent.iterdir() if ".tmp-" in p.name]
     with OutputFolder(lock.parent, signals=False):  # a rerun takes the folder at once
         pass
+
+
+@pytest.mark.slow
+def test_cloth_material_variants_run_as_one_batch_on_ray(local_ray, tmp_path):
+    """A cloth sweep on Ray: one task runs the batch (its frames through a Ray queue to the progress bars), and each
+    variant's positions are those of its own run, bit for bit on the CPU."""
+    import warnings
+
+    from test_sweep_batch import _alone, _scene_file
+
+    scene = _scene_file(tmp_path)
+    out = tmp_path / "sweep"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = run_sweep(str(scene), ["material.areal_density=0.1,0.3"], out, address="local", device="cpu")
+    assert r.counts() == {"ok": 2} and [(v.path, v.note) for v in r.variants] == [("batch 0", "2 worlds")] * 2
+    for v in r.variants:
+        own, _ = _alone(scene, v.params, tmp_path / f"alone-{v.index}")
+        assert np.array_equal(np.load(out / v.name / "small.npz")["positions"], own), v.name

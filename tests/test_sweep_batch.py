@@ -181,7 +181,8 @@ def test_plan_groups_by_what_a_batch_cannot_hold():
             self.params = params
 
     variants = [V(resolution=r, **{"material.areal_density": d}) for r in (8, 16) for d in (0.1, 0.2, 0.3)]
-    variants.append(V(resolution=32, **{"material.areal_density": 0.1}))
+    variants = [V(frames=3, **x.params) for x in variants]  # a key of one value sets no group apart
+    variants.append(V(frames=3, resolution=32, **{"material.areal_density": 0.1}))
     batches, singles = plan(variants, batch_size=64)
     assert [[v.params["material.areal_density"] for v in b] for b in batches] == [[0.1, 0.2, 0.3]] * 2
     assert [v.params["resolution"] for b in batches for v in b] == [8, 8, 8, 16, 16, 16]

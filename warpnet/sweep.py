@@ -324,7 +324,7 @@ def _todo(out: Path, scene: str, variants: list[Variant]) -> list[Variant]:
         elif v.name in untrusted:  # its own folder, with a result that cannot be trusted: run it again there
             warnings.warn(
                 f"sweep: {out / v.name / RESULT}: not trusted ({untrusted.pop(v.name)}); variant {v.name} runs again",
-                stacklevel=4,
+                stacklevel=3,
             )
         else:
             base, k = v.name, 1
@@ -333,7 +333,7 @@ def _todo(out: Path, scene: str, variants: list[Variant]) -> list[Variant]:
                 v.name = f"{base}-{k}"
         todo.append(v)
     for name, why in untrusted.items():  # folders of no variant of this sweep: left as they are
-        warnings.warn(f"sweep: {out / name / RESULT}: not trusted ({why}); ignored", stacklevel=4)
+        warnings.warn(f"sweep: {out / name / RESULT}: not trusted ({why}); ignored", stacklevel=3)
     return todo
 
 

@@ -53,7 +53,9 @@ def plan(variants: Sequence, batch_size: int) -> tuple[list[list], list[tuple[ob
     for v in variants:
         fixed = {k: x for k, x in v.params.items() if not batchable(k)}
         groups.setdefault(json.dumps(fixed, sort_keys=True, default=jsonable), []).append(v)
-    others = sorted({k for v in variants for k in v.params if not batchable(k)})
+    keys = {k for v in variants for k in v.params if not batchable(k)}
+    values = {k: {json.dumps(v.params.get(k), sort_keys=True, default=jsonable) for v in variants} for k in keys}
+    others = sorted(k for k in keys if len(values[k]) > 1)  # the keys that set the groups apart
     batches, singles = [], []
     for members in groups.values():
         if len(members) == 1:
@@ -195,7 +197,7 @@ def _simulate(runs, built, batches, cuts, paths, n_frames, start, progress) -> l
     from .scenes.run import make_exporters
 
     exporters = []
-    with contextlib.ExitStack() as publish:  # every world's files published at the end, or none if anything raises
+    with contextlib.ExitStack() as publish:  # the worlds' files published when the run ends; none if it fails
         for (sc, _, _), bw, p in zip(runs, built, paths, strict=True):
             exporters.append(publish.enter_context(make_exporters(sc, bw, n_frames, start, p, overwrite=True)))
         sims = [sim for _, _, sim in batches]
