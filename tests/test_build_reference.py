@@ -15,9 +15,10 @@ import warpnet.core.terms.row_kernels as rk
 from warpnet.cloth import mesh_io
 from warpnet.cloth.mesh import sphere_mesh, triangle_areas
 from warpnet.cloth.mesh import triangles as split_triangles
-from warpnet.core.terms.membrane import Membrane
+from warpnet.core.terms.frame_kernels import triangle_frames
+from warpnet.core.terms.membrane import MIN_YARN_ANGLE, Membrane, membrane_frames
 from warpnet.core.terms.plate import PlateBending
-from warpnet.core.terms.sheet_term import voigt_np
+from warpnet.core.terms.sheet_term import material_frame, voigt_np
 from warpnet.core.topology import all_elbows
 
 LAW = np.array([2000.0, 500.0, 1500.0, 20.0])  # (C11, C12, C22, G) [N/m]
@@ -270,6 +271,31 @@ def reference_membrane_state(m: Membrane, x0, x) -> tuple[np.ndarray, np.ndarray
         p11, p22, p12 = sig[0] - c / s * sig[2], sig[1] - c / s * sig[2], sig[2] / s  # S = L^T sigma
         out[k] = p11 + c * (2 * p12 + c * p22), s * s * p22, s * (p12 + c * p22)
     return dm_inv, out
+
+
+@pytest.mark.parametrize("name,x,tri,fixed", MESHES, ids=IDS)
+def test_frame_kernel_equals_the_numpy_definitions(name, x, tri, fixed):
+    """The rest frames of the kernel (normals, areas, E1, E2, the weft, the yarn angle, Dm^-1) against
+    membrane_frames and material_frame, with and without an oblique weft; a refused triangle named as by them."""
+    dirs = np.tile(WARP, (len(tri), 1))
+    for weft in (None, np.tile(WEFT, (len(tri), 1))):
+        nhat, area2, e1, e2, b, y, dm_inv, flag = triangle_frames(x, tri, dirs, weft, MIN_YARN_ANGLE)
+        assert not flag.any()
+        want = membrane_frames(x, tri, dirs, weft)
+        got = (0.5 * area2, dm_inv, e1, e2, b, y)
+        for g, w in zip(got, want, strict=True):
+            assert np.abs(g - w).max() <= 1e-14 * np.abs(w).max()
+        assert np.array_equal((e1, e2), material_frame(dirs, nhat))
+    flat = tri.copy()
+    flat[3, 2] = flat[3, 1]  # triangle 3 of zero area
+    with pytest.raises(ValueError, match=r"^triangles\[3\] = .*: zero area"):
+        Membrane(x, flat, LAW, WARP)
+    up = np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]])[5]
+    normal = np.tile(WARP, (len(tri), 1))
+    normal[5] = up
+    for make in (lambda: Membrane(x, tri, LAW, normal), lambda: po.plate_operator(x, tri, normal, fixed)):
+        with pytest.raises(ValueError, match=r"^directions\[5\] = .*: normal to triangle 5 \(no warp\)"):
+            make()
 
 
 @pytest.mark.parametrize("weft", [None, WEFT])

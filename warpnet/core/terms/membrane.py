@@ -46,6 +46,7 @@ import numpy as np
 import warp as wp
 
 from ..checks import as_float_array, vec3
+from .frame_kernels import triangle_frames
 from .membrane_nodal import (
     NodalArrays,
     NodeAverage,
@@ -84,8 +85,7 @@ def yarn_frame(e1: np.ndarray, e2: np.ndarray, nhat: np.ndarray, weft) -> tuple[
     f = len(e1)
     if weft is None:
         return e2.copy(), np.column_stack([np.zeros(f), np.ones(f)])
-    w = vec3("weft", weft) if np.ndim(weft) == 1 else as_float_array("weft", weft, (f, 3))
-    w = np.broadcast_to(w, nhat.shape)
+    w = np.broadcast_to(_checked_weft(weft, f), nhat.shape)
     c, s = np.einsum("ij,ij->i", w, e1), np.einsum("ij,ij->i", w, e2)
     r = np.hypot(c, s)
     c, s = np.sign(s) * c / np.where(r > 0, r, 1.0), np.abs(s) / np.where(r > 0, r, 1.0)
@@ -98,6 +98,23 @@ def yarn_frame(e1: np.ndarray, e2: np.ndarray, nhat: np.ndarray, weft) -> tuple[
             f"(at least {MIN_YARN_ANGLE:g} needed)"
         )
     return c[:, None] * e1 + s[:, None] * e2, np.column_stack([c, s])
+
+
+def _checked_weft(weft, f: int) -> np.ndarray:
+    return vec3("weft", weft) if np.ndim(weft) == 1 else as_float_array("weft", weft, (f, 3))
+
+
+def rest_frames(positions, triangles, directions, weft=None):
+    """:func:`membrane_frames` by the float64 kernel of :mod:`warpnet.core.terms.frame_kernels` on every core; where
+    it refuses a triangle, by the NumPy definition (whose ValueError names the first)."""
+    x, tri = np.asarray(positions, dtype=np.float64), np.asarray(triangles, dtype=np.int64)
+    f = len(tri)
+    w = None if weft is None else _checked_weft(weft, f)
+    dirs = np.broadcast_to(np.asarray(directions, dtype=np.float64), (f, 3))
+    _, area2, e1, e2, b, y, dm_inv, flag = triangle_frames(x, tri, dirs, w, MIN_YARN_ANGLE)
+    if flag.any():
+        return membrane_frames(x, tri, directions, weft)
+    return 0.5 * area2, dm_inv, e1, e2, b, y
 
 
 def membrane_frames(positions, triangles, directions, weft=None):
@@ -231,9 +248,7 @@ class Membrane(SheetTerm):
             smoothing = auto_blend(c)
         self.triangles = tri
         """(f, 3) int64."""
-        self.area, self.dm_inv, self.e1, self.e2, self.weft, self.yarn = membrane_frames(
-            positions, tri, directions, weft
-        )
+        self.area, self.dm_inv, self.e1, self.e2, self.weft, self.yarn = rest_frames(positions, tri, directions, weft)
         """Rest area [m^2] (f,), Dm^-1 [1/m] (f, 2, 2) in the oblique yarn coordinates, the orthonormal rest frame
         E1 (the warp), E2 = n x E1 (f, 3), the unit weft (f, 3) and (cos, sin) of the yarn angle (f, 2)."""
         self.stiffness = c

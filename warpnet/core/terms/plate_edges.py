@@ -1,9 +1,9 @@
-"""Warp kernels (float64, on the CPU) of :mod:`warpnet.core.terms.plate_operator`'s per-element set-up before the
-stencil assembly: the triangles' unit normals and areas (one thread per triangle), and per edge (one thread each)
-its frame (t, nu, l), its 1-ring stencil (the sorted union of its two ends' neighbours) and the normal-equation fit
-of its slope weights (:data:`warpnet.core.terms.plate_kernels.FIT_FUNC`, the function the fit kernel of the widened
-edges runs). Each computes what the NumPy of ``plate_operator`` it replaced did, element by element, so the results
-agree to float64 rounding; a fit the normal equations cannot settle is left to the host (its status 2).
+"""Warp kernels (float64, on the CPU) of :mod:`warpnet.core.terms.plate_operator`'s per-edge set-up before the
+stencil assembly, one thread per edge: its frame (t, nu, l), its 1-ring stencil (the sorted union of its two ends'
+neighbours) and the normal-equation fit of its slope weights (:data:`warpnet.core.terms.plate_kernels.FIT_FUNC`, the
+function the fit kernel of the widened edges runs). Each computes what the NumPy of ``plate_operator`` it replaced
+did, element by element, so the results agree to float64 rounding; a fit the normal equations cannot settle is left
+to the host (its status 2).
 
 The host arrays are passed without copies; the chunks of :func:`warpnet.core.threads.chunked` run side by side on
 every core (a launch on the CPU releases the GIL).
@@ -21,23 +21,6 @@ wp.set_module_options({"enable_backward": False})
 
 _FIT3, _FIT6 = FIT_FUNC[3], FIT_FUNC[6]
 _DEVICE = "cpu"
-
-
-@wp.kernel
-def _normals_kernel(
-    x: wp.array(dtype=wp.vec3d),
-    tri: wp.array2d(dtype=wp.int64),
-    base: int,
-    nhat: wp.array(dtype=wp.vec3d),
-    area2: wp.array(dtype=wp.float64),
-):
-    # n = (x1 - x0) x (x2 - x0), |n| = 2 A, nhat = n / |n|
-    t = base + wp.tid()
-    x0 = x[tri[t, 0]]
-    n = wp.cross(x[tri[t, 1]] - x0, x[tri[t, 2]] - x0)
-    a2 = wp.length(n)
-    area2[t] = a2
-    nhat[t] = n / a2
 
 
 @wp.func
@@ -180,16 +163,6 @@ def _fit_kernel(
     status[e] = 0
     if held < 3 and length * total > bound:
         status[e] = 1
-
-
-def triangle_normals(x: np.ndarray, tri: np.ndarray, chunk: int) -> tuple[np.ndarray, np.ndarray]:
-    """(unit normals (f, 3), twice the areas (f,)) of the triangles ``tri`` at positions ``x``."""
-    f = len(tri)
-    nhat, area2 = np.empty((f, 3)), np.empty(f)
-    args = [wrap(x, wp.vec3d), wrap(tri, wp.int64)]
-    outs = [wrap(nhat, wp.vec3d), wrap(area2, wp.float64)]
-    chunked(lambda s: _launch(_normals_kernel, min(chunk, f - s), [*args, s], outs), f, chunk)
-    return nhat, area2
 
 
 def edge_frames(x, nhat, edges, faces, ring_start, ring, chunk: int):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import plate_edges, plate_kernels
+from .frame_kernels import NO_WARP, triangle_frames
 from .sheet_term import material_frame
 
 SLOPE_BOUND = 4.0
@@ -61,7 +62,8 @@ def plate_operator(positions, triangles, directions, fixed=None):
     tri = np.ascontiguousarray(triangles, dtype=np.int64)
     n, f = len(x), len(tri)
     fixed = np.zeros(n, dtype=bool) if fixed is None else np.ascontiguousarray(fixed, dtype=bool)
-    nhat, area2 = plate_edges.triangle_normals(x, tri, CHUNK)
+    dirs = np.broadcast_to(np.asarray(directions, dtype=np.float64).reshape(-1, 3), (f, 3))
+    nhat, area2, e1, e2, *_, flag = triangle_frames(x, tri, dirs)  # E1, E2: the material frame
     bad = np.flatnonzero(area2 <= 1e-300)
     if len(bad):
         raise ValueError(f"triangles[{bad[0]}] = {tri[bad[0]].tolist()}: zero area")
@@ -85,8 +87,8 @@ def plate_operator(positions, triangles, directions, fixed=None):
         alpha[rest], singular[rest] = a_r, s_r
     # too few nodes around (a corner) or ill-conditioned: widen to the 1-rings of their nodes
     wide = _widen(x, edges, sten, rings, singular, t, nu, ell)
-    # material frame of each triangle
-    e1, e2 = material_frame(np.asarray(directions, dtype=np.float64).reshape(f, 3), nhat)
+    if (flag & NO_WARP).any():  # a warp normal to its triangle: the NumPy definition names it
+        e1, e2 = material_frame(dirs, nhat)
     area = 0.5 * area2
     frames = (nhat, e1, e2, area)
     start, unode, coef, kept = plate_kernels.triangle_stencils(
