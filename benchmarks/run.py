@@ -114,6 +114,7 @@ case("ordering", "bench_ordering.py", "--device cpu --n 8 --repeats 5 --substeps
 case("sheet", "bench_sheet.py", "--device cpu --n 8 --substeps 5 --repeats 1")
 case("diff_cost", "bench_diff.py", "cost --device cpu --sizes 6 --substeps 5 --repeats 1 --out {out}", what="bench_diff.py cost: seconds per substep of the differentiable forward and backward passes")  # noqa: E501
 case("diff_fit", "bench_diff.py", "fit --device cpu --n 4 --max-evaluations 2 --duration 0.2 --out {out}", what="bench_diff.py fit: a known material recovered from its drape")  # noqa: E501
+case("fit_drape", "fit_drape.py", "known --device cpu --spacing 50 --duration 0.1 --max-evaluations 2 --json {out}/fit_drape.json")  # noqa: E501
 case("integrators", "bench_integrators.py", "{out} --device cpu --cases cloth --cloth-res 6 --repeats 1")
 case("core_accuracy", "core_accuracy.py", "--device cpu")
 case("usd_memory", "usd_memory.py", "--n 8 --frames 3 --chunk-frames 2 --keep {out}/usd")
@@ -128,6 +129,7 @@ case("vs_newton_profile", "bench_vs_newton.py", "--device cuda:0 --drape-sizes 1
 case("cloth_validation", "cloth_validation.py", "--quick --out {out}/cloth_validation.md", long="its --quick tables take 2 min of CPU; tests/test_sheet.py checks the same laws")  # noqa: E501
 case("drape_shear_mapping", "drape_shear_mapping.py", "--n 6 --frames 2 --steps 5 --shears 20 1000 --json {out}/drape_shear_mapping.json")  # noqa: E501
 case("implicit_spectrum", "implicit_spectrum.py", "--n 5 --frames 1 --coarse 4 --smoothing 1 --json {out}/implicit_spectrum.json")  # noqa: E501
+case("drape_convergence", "drape_convergence.py", "--sizes 6 8 --duration 0.05 --drops 2 --integrator explicit --json {out}/drape_convergence.json")  # noqa: E501
 # fmt: on
 
 NOT_CASES = {

@@ -8,6 +8,8 @@ device: solves, iterations, the largest count and the solves that stopped at ``m
 
 from __future__ import annotations
 
+import inspect
+
 import warp as wp
 import warp.optim.linear as wla
 
@@ -32,8 +34,11 @@ class CgSolve:
         self.maxiter = int(maxiter)
         self.device = dev
         kw = dict(tol=tol, atol=atol, maxiter=self.maxiter, M=pre, run=False)
-        self._device_solve = wla.cg(op, rhs, x, check_every=0, use_graph=dev.is_cuda, **kw)
-        self._host_solve = wla.cg(op, rhs, x, check_every=10, use_graph=False, **kw) if dev.is_cuda else None
+        params = inspect.signature(wla.cg).parameters
+        graph = "use_graph" if "use_graph" in params else "use_cuda_graph"  # the option's name before Warp 1.20
+        on, off = {graph: dev.is_cuda}, {graph: False}  # the host-checked solve is never one graph: its terms change
+        self._device_solve = wla.cg(op, rhs, x, check_every=0, **on, **kw)
+        self._host_solve = wla.cg(op, rhs, x, check_every=10, **off, **kw) if dev.is_cuda else None
         self.stats = wp.zeros(4, dtype=int, device=dev)
         """(solves, iterations, largest count, solves stopped at maxiter), int, on the device."""
         self.capturable = dev.is_cpu or wp.is_conditional_graph_supported()
