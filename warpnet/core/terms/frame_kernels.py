@@ -17,7 +17,7 @@ from .plate_kernels import wrap
 
 wp.set_module_options({"enable_backward": False})
 
-CHUNK = 1 << 14
+CHUNK = 1 << 16
 """Triangles per launch."""
 ZERO_AREA, NO_WARP, BAD_WEFT = wp.constant(1), wp.constant(2), wp.constant(4)
 """The flags of the refused triangles."""

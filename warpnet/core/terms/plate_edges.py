@@ -23,6 +23,76 @@ _FIT3, _FIT6 = FIT_FUNC[3], FIT_FUNC[6]
 _DEVICE = "cpu"
 
 
+@wp.kernel
+def _slot_keys(tri: wp.array2d(dtype=wp.int64), n: wp.int64, base: int, key: wp.array(dtype=wp.int64)):
+    # slot i of triangle t (the edge from v_{i+1} to v_{i+2}): min * n + max of its ends
+    t = base + wp.tid()
+    for i in range(3):
+        p = tri[t, (i + 1) % 3]
+        q = tri[t, (i + 2) % 3]
+        key[3 * t + i] = wp.min(p, q) * n + wp.max(p, q)
+
+
+@wp.kernel
+def _heads(key: wp.array(dtype=wp.int64), order: wp.array(dtype=wp.int64), base: int, head: wp.array(dtype=wp.int64)):
+    # 1 where the sorted keys start an edge
+    j = base + wp.tid()
+    head[j] = wp.int64(1)
+    if j > 0:
+        if key[order[j]] == key[order[j - 1]]:
+            head[j] = wp.int64(0)
+
+
+@wp.func
+def _forward(tri: wp.array2d(dtype=wp.int64), s: wp.int64) -> int:
+    """1 if slot s = 3 t + i runs from its lower node to its higher one."""
+    t = s // wp.int64(3)
+    i = int(s % wp.int64(3))
+    if tri[t, (i + 1) % 3] < tri[t, (i + 2) % 3]:
+        return 1
+    return 0
+
+
+@wp.kernel
+def _edge_kernel(
+    tri: wp.array2d(dtype=wp.int64),
+    key: wp.array(dtype=wp.int64),
+    order: wp.array(dtype=wp.int64),
+    rank: wp.array(dtype=wp.int64),
+    n: wp.int64,
+    base: int,
+    inv: wp.array(dtype=wp.int64),
+    edges: wp.array2d(dtype=wp.int64),
+    faces: wp.array2d(dtype=wp.int64),
+    flag: wp.array(dtype=wp.int32),
+):
+    # sorted slot j: its edge rank[j] - 1; an edge's first slot writes the edge, its triangles and its flag (1: more
+    # than two triangles, 2: two wound the same way)
+    j = base + wp.tid()
+    s = order[j]
+    e = rank[j] - wp.int64(1)
+    inv[s] = e
+    if j > 0:
+        if rank[j - 1] == rank[j]:
+            return
+    k = key[s]
+    edges[e, 0] = k // n
+    edges[e, 1] = k % n
+    faces[e, 0] = s // wp.int64(3)
+    faces[e, 1] = wp.int64(-1)
+    flag[e] = 0
+    m = order.shape[0]
+    if j + 1 < m:
+        if rank[j + 1] == rank[j]:
+            s2 = order[j + 1]
+            faces[e, 1] = s2 // wp.int64(3)
+            if _forward(tri, s) == _forward(tri, s2):
+                flag[e] = 2
+            if j + 2 < m:
+                if rank[j + 2] == rank[j]:
+                    flag[e] = 1
+
+
 @wp.func
 def _at(ring: wp.array(dtype=wp.int64), i: wp.int64, first: wp.int64) -> wp.int64:
     """ring[i] while i >= first, else -1 (below every node)."""
@@ -163,6 +233,30 @@ def _fit_kernel(
     status[e] = 0
     if held < 3 and length * total > bound:
         status[e] = 1
+
+
+def edge_list(tri: np.ndarray, n: int, chunk: int):
+    """(edges (ne, 2) sorted by (a, b), a < b; the edge of each slot (f, 3); each edge's two triangles in triangle
+    order (ne, 2), -1 where it has one; its flag (ne,): 1 more than two triangles, 2 two wound the same way; the
+    sorted edge index of every sorted slot (3 f,), non-decreasing) of the triangles ``tri`` (f, 3) of ``n`` nodes: the
+    slots' keys and the edges' records by kernels, the one stable argsort of the keys on the host."""
+    f = len(tri)
+    m = 3 * f
+    key = np.empty(m, dtype=np.int64)
+    tri_w = wrap(tri, wp.int64)
+    chunked(lambda s: _launch(_slot_keys, min(chunk, f - s), [tri_w, n, s], [wrap(key, wp.int64)]), f, chunk)
+    order = np.argsort(key, kind="stable")  # a slot's triangle order kept within an edge
+    rank = np.empty(m, dtype=np.int64)
+    args = [wrap(key, wp.int64), wrap(order, wp.int64)]
+    chunked(lambda s: _launch(_heads, min(chunk, m - s), [*args, s], [wrap(rank, wp.int64)]), m, chunk)
+    np.cumsum(rank, out=rank)
+    ne = int(rank[-1]) if m else 0
+    inv, edges, faces = np.empty(m, dtype=np.int64), np.empty((ne, 2), dtype=np.int64), np.empty((ne, 2), np.int64)
+    flag = np.empty(ne, dtype=np.int32)
+    args = [tri_w, *args, wrap(rank, wp.int64), n]
+    outs = [wrap(inv, wp.int64), wrap(edges, wp.int64), wrap(faces, wp.int64), wrap(flag, wp.int32)]
+    chunked(lambda s: _launch(_edge_kernel, min(chunk, m - s), [*args, s], outs), m, chunk)
+    return edges, inv.reshape(f, 3), faces, flag, rank
 
 
 def edge_frames(x, nhat, edges, faces, ring_start, ring, chunk: int):

@@ -35,7 +35,7 @@ RCOND = 1e-10
 COND_MAX = 1e4
 """Largest estimated condition number (trace of the scaled Gram matrix times the trace of its inverse) of a fit
 solved by its normal equations; above it, by SVD."""
-CHUNK = 1 << 13
+CHUNK = 1 << 16
 """Edges or triangles handled at once."""
 
 # the monomials c u^p v^q of the quadratic fit, in order 1, u, v, u^2/2, u v, v^2/2 (the slope dw/dnu is the v one)
@@ -105,37 +105,20 @@ def _rows(a: np.ndarray, idx) -> np.ndarray:
 def _edge_list(tri: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(edges (ne, 2) sorted by (a, b), a < b; the edge of each triangle slot (f, 3); each edge's two triangles in
     triangle order (ne, 2), -1 where it has one) of the triangles ``tri`` (slot i: the edge from v_{i+1} to v_{i+2},
-    opposite vertex i); a ValueError names an edge of more than two triangles, or of two wound the same way."""
-    f = len(tri)
-    p, q = tri[:, [1, 2, 0]], tri[:, [2, 0, 1]]
-    lo, hi = np.minimum(p, q).reshape(-1), np.maximum(p, q).reshape(-1)
-    key = lo * n + hi
-    order = np.argsort(key, kind="stable")  # a slot's triangle order kept within an edge
-    key = key[order]
-    first = np.ones(len(key), dtype=bool)
-    first[1:] = key[1:] != key[:-1]
-    head = np.flatnonzero(first)
-    inv = np.empty(3 * f, dtype=np.int64)
-    inv[order] = np.cumsum(first, dtype=np.int64) - 1
-    h = order[head]
-    edges = np.column_stack([lo[h], hi[h]])
-    count = np.diff(np.append(head, len(key)))
-    over = np.flatnonzero(count > 2)
+    opposite vertex i; :func:`warpnet.core.terms.plate_edges.edge_list`); a ValueError names an edge of more than two
+    triangles, or of two wound the same way."""
+    edges, inv, faces, flag, rank = plate_edges.edge_list(np.ascontiguousarray(tri, dtype=np.int64), n, CHUNK)
+    over = np.flatnonzero(flag == 1)
     if len(over):
-        raise ValueError(f"edge {edges[over[0]].tolist()}: shared by {count[over[0]]} triangles (non-manifold)")
-    faces = np.full((len(head), 2), -1, dtype=np.int64)
-    faces[:, 0] = h // 3
-    two = np.flatnonzero(count == 2)
-    h2 = order[head[two] + 1]
-    faces[two, 1] = h2 // 3
-    forward = (p < q).reshape(-1)
-    bad = np.flatnonzero(forward[h[two]] == forward[h2])  # two triangles cross an edge in opposite directions
+        e = over[0]
+        count = np.searchsorted(rank, e + 1, side="right") - np.searchsorted(rank, e + 1)
+        raise ValueError(f"edge {edges[e].tolist()}: shared by {count} triangles (non-manifold)")
+    bad = np.flatnonzero(flag == 2)  # two triangles cross an edge in opposite directions
     if len(bad):
         raise ValueError(
-            f"edge {edges[two[bad[0]]].tolist()}: its two triangles are wound the same way (orient the mesh "
-            "consistently)"
+            f"edge {edges[bad[0]].tolist()}: its two triangles are wound the same way (orient the mesh consistently)"
         )
-    return edges, inv.reshape(f, 3), faces
+    return edges, inv, faces
 
 
 def _rings(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
