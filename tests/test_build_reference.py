@@ -300,14 +300,15 @@ def test_frame_kernel_equals_the_numpy_definitions(name, x, tri, fixed):
 
 @pytest.mark.parametrize("weft", [None, WEFT])
 def test_membrane_setup_and_state_equal_the_per_triangle_loop(weft):
-    """Dm^-1 in closed form against np.linalg.inv per triangle, the node-smoothed state at a deformed position
-    against loops, on the curved cap."""
+    """Dm^-1 in closed form against np.linalg.inv per triangle, the node-smoothed state at a deformed position (the
+    kernels of state_np and the NumPy of stress) against loops, on the curved cap."""
     _, x0, tri, _ = MESHES[2]
     m = Membrane(x0, tri, LAW * np.linspace(0.5, 1.5, len(tri))[:, None], WARP, weft=weft, smoothing=0.6)
     x = x0 + 2e-3 * np.random.default_rng(7).normal(size=x0.shape)
     dm_inv, state = reference_membrane_state(m, x0, x)
     assert np.abs(m.dm_inv - dm_inv).max() <= 1e-13 * np.abs(dm_inv).max()
-    assert np.abs(m.state_np(x) - state).max() <= 1e-12 * np.abs(state).max()
+    assert np.abs(m.state_np(x) - state).max() <= 1e-12 * np.abs(state).max()  # float64 kernels
+    assert np.abs(m.stress(x) - state).max() <= 1e-12 * np.abs(state).max()  # NumPy
 
 
 # -- stiffness rows and element node sets ----------------------------------------------------------------------------

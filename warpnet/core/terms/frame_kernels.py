@@ -1,10 +1,11 @@
-"""The sheet terms' per-triangle rest frames in one float64 Warp kernel on the CPU's cores: the unit normal and twice
-the area, the material frame (E1 the warp direction projected on the triangle, E2 = n x E1:
-:func:`warpnet.core.terms.sheet_term.material_frame`), and the membrane's yarn frame and Dm^-1 in its oblique
-coordinates (:func:`warpnet.core.terms.membrane.membrane_frames`). It computes what those NumPy definitions do,
-triangle by triangle, so the results agree to float64 rounding; it also marks the triangles that their checks
-refuse (zero area, a warp normal to the triangle, a weft too close to the warp), and the callers then run the NumPy
-definition, whose ValueError names the first of them.
+"""The membrane's per-triangle host work in float64 Warp kernels on the CPU's cores: the sheet terms' rest frames (one
+kernel: the unit normal and twice the area, the material frame (E1 the warp direction projected on the triangle,
+E2 = n x E1: :func:`warpnet.core.terms.sheet_term.material_frame`), the membrane's yarn frame and Dm^-1 in its
+oblique coordinates: :func:`warpnet.core.terms.membrane.membrane_frames`), and the membrane's state S at given
+positions (:meth:`warpnet.core.terms.membrane.Membrane.stress`; its node averages on the host). Each computes what
+its NumPy definition does, triangle by triangle, so the results agree to float64 rounding. The frame kernel also
+marks the triangles that the definitions' checks refuse (zero area, a warp normal to the triangle, a weft too close
+to the warp); the callers then run the NumPy definition, whose ValueError names the first of them.
 """
 
 from __future__ import annotations
@@ -115,11 +116,88 @@ def triangle_frames(x, tri, directions, weft=None, min_angle: float = 0.0):
     args = [vec(x), wrap(np.ascontiguousarray(tri, dtype=np.int64), wp.int64), d, w, int(weft is not None)]
     types = (wp.vec3d, wp.float64, wp.vec3d, wp.vec3d, wp.vec3d, wp.vec2d, wp.mat22d, wp.int32)
     outs = [wrap(a, dt) for a, dt in zip(out, types, strict=True)]
-    chunked(
-        lambda s: wp.launch(
-            _frames_kernel, dim=min(CHUNK, f - s), inputs=[*args, float(min_angle), s], outputs=outs, device="cpu"
-        ),
-        f,
-        CHUNK,
-    )
+    chunked(lambda s: _launch(_frames_kernel, min(CHUNK, f - s), [*args, float(min_angle), s], outs), f, CHUNK)
     return out
+
+
+@wp.kernel
+def _strain_kernel(
+    x: wp.array(dtype=wp.vec3d),
+    tri: wp.array2d(dtype=wp.int64),
+    dm_inv: wp.array(dtype=wp.mat22d),
+    yarn: wp.array(dtype=wp.vec2d),
+    base: int,
+    eps: wp.array(dtype=wp.vec3d),
+):
+    # F = [x1 - x0, x2 - x0] Dm^-1 = [f1, f2]; eps = ((f1.f1 - 1)/2, (f2.f2 - 1)/2, (f1.f2 - c - c (e11 + e22)) / s)
+    t = base + wp.tid()
+    x0 = x[tri[t, 0]]
+    d1 = x[tri[t, 1]] - x0
+    d2 = x[tri[t, 2]] - x0
+    di = dm_inv[t]
+    f1 = d1 * di[0, 0] + d2 * di[1, 0]
+    f2 = d1 * di[0, 1] + d2 * di[1, 1]
+    c = yarn[t][0]
+    s = yarn[t][1]
+    half = wp.float64(0.5)
+    one = wp.float64(1.0)
+    e11 = half * (wp.dot(f1, f1) - one)
+    e22 = half * (wp.dot(f2, f2) - one)
+    eps[t] = wp.vec3d(e11, e22, (wp.dot(f1, f2) - c - c * (e11 + e22)) / s)
+
+
+@wp.kernel
+def _state_kernel(
+    tri: wp.array2d(dtype=wp.int64),
+    eps: wp.array(dtype=wp.vec3d),
+    law: wp.array(dtype=wp.vec4d),
+    yarn: wp.array(dtype=wp.vec2d),
+    node_stress: wp.array(dtype=wp.vec2d),
+    blend: wp.float64,
+    smoothed: int,
+    base: int,
+    out: wp.array(dtype=wp.vec3d),
+):
+    # sigma = C eps (its yarn part a Sbar + (1 - a) C eps with smoothing, Sbar the mean of the three nodes' C_n E_n),
+    # S = L^T sigma, then S in the orthonormal frame (Membrane.stress)
+    t = base + wp.tid()
+    e = eps[t]
+    m = law[t]
+    s0 = m[0] * e[0] + m[1] * e[1]
+    s1 = m[1] * e[0] + m[2] * e[1]
+    s2 = m[3] * e[2]
+    if smoothed != 0:
+        sb = (node_stress[tri[t, 0]] + node_stress[tri[t, 1]] + node_stress[tri[t, 2]]) / wp.float64(3.0)
+        keep = wp.float64(1.0) - blend
+        s0 = blend * sb[0] + keep * s0
+        s1 = blend * sb[1] + keep * s1
+    c = yarn[t][0]
+    s = yarn[t][1]
+    k = c / s
+    p0 = s0 - k * s2
+    p1 = s1 - k * s2
+    p2 = s2 / s
+    out[t] = wp.vec3d(p0 + c * (wp.float64(2.0) * p2 + c * p1), s * s * p1, s * (p2 + c * p1))
+
+
+def membrane_state(term, x: np.ndarray) -> np.ndarray:
+    """:meth:`.Membrane.stress` of the Membrane ``term`` at positions ``x`` (n, 3), (f, 3): the triangles' strains and
+    stresses by float64 kernels on every core, the node averages of the smoothed yarn strain on the host."""
+    f = term.count
+    eps, out = np.empty((f, 3)), np.empty((f, 3))
+    if f == 0:
+        return out
+    tri = wrap(np.ascontiguousarray(term.triangles, dtype=np.int64), wp.int64)
+    yarn = wrap(np.ascontiguousarray(term.yarn), wp.vec2d)
+    args = [wrap(np.ascontiguousarray(x, dtype=np.float64), wp.vec3d), tri, wrap(term.dm_inv, wp.mat22d), yarn]
+    chunked(lambda s: _launch(_strain_kernel, min(CHUNK, f - s), [*args, s], [wrap(eps, wp.vec3d)]), f, CHUNK)
+    smoothed = term.nodes is not None
+    node = term.nodes.node_stress(eps[None, :, :2])[0] if smoothed else np.zeros((1, 2))
+    args = [tri, wrap(eps, wp.vec3d), wrap(term.stiffness, wp.vec4d), yarn, wrap(np.ascontiguousarray(node), wp.vec2d)]
+    args += [float(term.smoothing), int(smoothed)]
+    chunked(lambda s: _launch(_state_kernel, min(CHUNK, f - s), [*args, s], [wrap(out, wp.vec3d)]), f, CHUNK)
+    return out
+
+
+def _launch(kernel, dim: int, inputs: list, outputs: list) -> None:
+    wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device="cpu")

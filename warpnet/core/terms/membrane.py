@@ -46,7 +46,7 @@ import numpy as np
 import warp as wp
 
 from ..checks import as_float_array, vec3
-from .frame_kernels import triangle_frames
+from .frame_kernels import membrane_state, triangle_frames
 from .membrane_nodal import (
     NodalArrays,
     NodeAverage,
@@ -308,8 +308,10 @@ class Membrane(SheetTerm):
         return np.concatenate([a * sbar + (1.0 - a) * own[..., :2], own[..., 2:]], axis=-1)
 
     def state_np(self, x: np.ndarray) -> np.ndarray:
-        """The state S [N/m] (orthonormal frame) at positions ``x`` (n, 3): (f, 3)."""
-        return self.stress(x)
+        """The state S [N/m] (orthonormal frame) at positions ``x`` (n, 3): (f, 3); :meth:`stress` by float64
+        kernels on every core (warpnet.core.terms.frame_kernels)."""
+        x = np.asarray(x, dtype=np.float64)
+        return membrane_state(self, x) if x.ndim == 2 else self.stress(x)
 
     def energy_parts_np(self, x: np.ndarray) -> tuple[float, float]:
         """(yarn, shear) energies [J] at positions ``x`` (n, 3): the warp and weft (with C12) part and the G part."""
