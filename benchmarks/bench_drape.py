@@ -30,15 +30,12 @@ from warpnet.cloth.self_contact import SelfContact  # noqa: E402
 from warpnet.core.sim import Simulator  # noqa: E402
 from warpnet.core.solver import SemiImplicitSolver  # noqa: E402
 from warpnet.scenes import builtin_scene  # noqa: E402
+from warpnet.scenes.run import prepare_run  # noqa: E402
 
 
 def _scene(resolution: int):
-    sc = builtin_scene("drape")
-    old = sc.network["nx"] - 1
-    over = {"network.nx": resolution, "network.ny": resolution}
-    if resolution - 1 > old:
-        over["integrator.substeps"] = int(np.ceil(sc.integrator["substeps"] * (resolution - 1) / old))
-    return sc.with_overrides(over)
+    """The built-in drape at ``resolution`` x ``resolution``, its substeps scaled as ``warpnet run --resolution``."""
+    return prepare_run(builtin_scene("drape"), resolution=resolution)[0]
 
 
 def run(resolution: int, device: str, frames: int | None, self_contact: bool) -> dict:

@@ -68,7 +68,7 @@ def _run(model, solver, dt: float, substeps: int, frames: int) -> tuple[np.ndarr
 
 def case(scene_name: str, n: int, self_contact: bool, configs: list, frames: int | None, device) -> list:
     """Every run of one scene at n x n (module docstring), as rows of dicts."""
-    sc = builtin_scene(scene_name, {"network.nx": n, "network.ny": n})
+    sc = builtin_scene(scene_name, {"network.nx": n, "network.ny": n, "integrator.dt": "auto"})  # any size builds
     model, solver, _ = sc.build(device)
     forces, post = _terms(solver, self_contact)
     frames = frames or round(DURATION[scene_name] * FPS)

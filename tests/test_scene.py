@@ -44,7 +44,8 @@ def test_builtin_scenes_are_listed():
 def test_builtin_scene_builds_at_full_resolution(name):
     sc = load_scene(name)
     model, solver, sim = sc.build("cpu")
-    assert model.node_count == 64 * 64
+    n = {"drape": 192, "curtain": 64, "hanging-cloth": 64}[name]  # the resolutions docs/cloth_validation.md measures
+    assert model.node_count == n * n
     assert sim.dt * sim.substeps == pytest.approx(1 / sc.run["fps"], rel=1e-12)
     # dt about half the explicit stability limit (the scene files show the arithmetic)
     assert 0.4 < sim.dt / critical_time_step(model) < 0.6
@@ -169,7 +170,7 @@ def test_mesh_scene_with_box_pins(tmp_path):
         ({"network.mesh": "a.obj"}, r"\[network\]\.mesh = 'a\.obj': does not apply to builder = 'grid'"),
         (
             {"network": {"builder": "mesh", "mesh": "a.obj"}},
-            r"\[network\]\.nx = 64: does not apply to builder = 'mesh'",
+            r"\[network\]\.nx = 192: does not apply to builder = 'mesh'",
         ),
         ({"material.bending": "some"}, r"\[material\]\.bending = 'some': expected one of 'plate', 'straight', 'all'"),
         ({"material.young_modulus": 1e8}, r"\[material\]\.stretch_stiffness = 2000\.0: give either young_modulus"),

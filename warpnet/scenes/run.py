@@ -36,8 +36,9 @@ def run_scene(
     """Simulate ``scene`` and write its outputs into ``out_dir`` (``[output].format``: a USD animation, an npz point
     cache or both); returns a summary dict.
 
-    ``frames_callback(sim)`` is called after every frame. ``resolution`` (n: an n x n grid; the substeps grow
-    with n so that dt stays below the stability limit, which scales with the spacing) and ``frames`` override the
+    ``frames_callback(sim)`` is called after every frame. ``resolution`` (n: an n x n grid; an explicit scene's
+    substeps scale with n, up or down, so that dt stays as close below the stability limit, which grows at least
+    as fast as the spacing) and ``frames`` override the
     scene. The outputs hold frame 0 (the initial state) and every simulated frame, at time code ``start + t fps``:
     ``start`` is ``start_frame``, else [output].start_frame, else the startTimeCode of a USD mesh network's stage,
     else 0; ``fps`` is [run].fps, else that stage's timeCodesPerSecond (when authored), else 30. It is written
@@ -73,7 +74,8 @@ def prepare_run(
         resolution = count("resolution", resolution, minimum=2, maximum=MAX_RESOLUTION)
         over = {"network.nx": resolution, "network.ny": resolution}
         old = max(sc.network["nx"], sc.network["ny"]) - 1
-        if sc.integrator["substeps"] is not None and resolution - 1 > old:
+        if sc.integrator["substeps"] is not None and sc.integrator["kind"] == "explicit" and resolution - 1 != old:
+            # the explicit limit grows at least as fast as the spacing: scaled down for a coarser preview too
             over["integrator.substeps"] = math.ceil(sc.integrator["substeps"] * (resolution - 1) / old)
         sc = sc.with_overrides(over)
     n_frames = sc.frames if frames is None else count("frames", frames, minimum=1, maximum=MAX_FRAMES)
