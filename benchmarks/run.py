@@ -130,6 +130,7 @@ case("cloth_validation", "cloth_validation.py", "--quick --out {out}/cloth_valid
 case("drape_shear_mapping", "drape_shear_mapping.py", "--n 6 --frames 2 --steps 5 --shears 20 1000 --json {out}/drape_shear_mapping.json")  # noqa: E501
 case("implicit_spectrum", "implicit_spectrum.py", "--n 5 --frames 1 --coarse 4 --smoothing 1 --json {out}/implicit_spectrum.json")  # noqa: E501
 case("drape_convergence", "drape_convergence.py", "--sizes 6 8 --duration 0.05 --drops 2 --integrator explicit --json {out}/drape_convergence.json")  # noqa: E501
+case("implicit_multigrid", "implicit_multigrid.py", "--sizes 6 --frames 1 --smoothing 1 --json {out}/implicit_multigrid.json", needs=("pyamg",))  # noqa: E501
 # fmt: on
 
 NOT_CASES = {
