@@ -309,6 +309,10 @@ def test_membrane_setup_and_state_equal_the_per_triangle_loop(weft):
     assert np.abs(m.dm_inv - dm_inv).max() <= 1e-13 * np.abs(dm_inv).max()
     assert np.abs(m.state_np(x) - state).max() <= 1e-12 * np.abs(state).max()  # float64 kernels
     assert np.abs(m.stress(x) - state).max() <= 1e-12 * np.abs(state).max()  # NumPy
+    values = np.random.default_rng(8).normal(size=(1, len(tri), 3))  # node averages: the kernel (one batch) sums
+    assert np.array_equal(
+        m.nodes.to_nodes(values), m.nodes.to_nodes(np.concatenate([values, values]))[:1]
+    )  # as bincount
 
 
 # -- stiffness rows and element node sets ----------------------------------------------------------------------------

@@ -180,6 +180,38 @@ def _state_kernel(
     out[t] = wp.vec3d(p0 + c * (wp.float64(2.0) * p2 + c * p1), s * s * p1, s * (p2 + c * p1))
 
 
+@wp.kernel
+def _node_sum_kernel(
+    start: wp.array(dtype=wp.int64),
+    triangles: wp.array(dtype=wp.int64),
+    values: wp.array2d(dtype=wp.float64),
+    weight: wp.array(dtype=wp.float64),
+    scale: wp.array(dtype=wp.float64),
+    base: int,
+    out: wp.array2d(dtype=wp.float64),
+):
+    # node i: sum over its triangles t (ascending) of weight_t values_t, times scale_i
+    i = base + wp.tid()
+    for k in range(values.shape[1]):
+        s = wp.float64(0.0)
+        for c in range(int(start[i]), int(start[i + 1])):
+            t = triangles[c]
+            p = values[t, k] * weight[t]
+            s = s + p
+        out[i, k] = s * scale[i]
+
+
+def node_sums(start: np.ndarray, triangles: np.ndarray, values: np.ndarray, weight: np.ndarray, scale: np.ndarray):
+    """(n, k): scale_i sum_{t of node i} weight_t values_t (k,), the triangles of node i ``triangles[start[i]:start[i
+    + 1]]`` ascending (the order in which ``np.bincount`` adds the corners of a triangle-major corner list)."""
+    n, k = len(start) - 1, values.shape[1]
+    out = np.empty((n, k))
+    args = [wrap(start, wp.int64), wrap(triangles, wp.int64), wrap(np.ascontiguousarray(values), wp.float64)]
+    args += [wrap(np.ascontiguousarray(weight), wp.float64), wrap(scale, wp.float64)]
+    chunked(lambda s: _launch(_node_sum_kernel, min(CHUNK, n - s), [*args, s], [wrap(out, wp.float64)]), n, CHUNK)
+    return out
+
+
 def membrane_state(term, x: np.ndarray) -> np.ndarray:
     """:meth:`.Membrane.stress` of the Membrane ``term`` at positions ``x`` (n, 3), (f, 3): the triangles' strains and
     stresses by float64 kernels on every core, the node averages of the smoothed yarn strain on the host."""

@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .frame_kernels import node_sums
 from .sheet_term import SheetInput, triangle_edges, voigt
 
 
@@ -82,6 +83,10 @@ class NodeAverage:
         """A_n [m^2] (n,): 0 at a node of no triangle."""
         self.inv_node_area = np.divide(1.0, self.node_area, out=np.zeros(node_count), where=self.node_area > 0)
         """1 / A_n [1/m^2] (n,), 0 at a node of no triangle."""
+        self.node_triangles = np.argsort(self.corner_node, kind="stable") // 3
+        """The triangles of every node, ascending, node after node (3 f,): CSR with :attr:`node_start`."""
+        self.node_start = np.concatenate([[0], np.cumsum(np.bincount(self.corner_node, minlength=node_count))])
+        """Where each node's triangles start in :attr:`node_triangles` (n + 1,)."""
         self.node_law = self.to_nodes(law[None, :, :3])[0]
         """(C11, C12, C22) [N/m] per node (n, 3): the area average of its triangles' laws."""
 
@@ -89,6 +94,9 @@ class NodeAverage:
         """Node averages (b, n, k) of per-triangle ``values`` (b, f, k)."""
         b, _, k = values.shape
         n = self.node_count
+        if b == 1:  # a float64 kernel on every core, the corners summed in bincount's order
+            w = self.corner_weight[::3]
+            return node_sums(self.node_start, self.node_triangles, values[0], w, self.inv_node_area)[None]
         idx = self.corner_node if b == 1 else (np.arange(b)[:, None] * n + self.corner_node[None, :]).reshape(-1)
         v = values * self.corner_weight[::3][None, :, None]  # (A_T / 3) v_T, the same for the three corners
         out = np.empty((b * n, k))

@@ -280,9 +280,7 @@ def node_rows(term, device="cpu") -> np.ndarray:
     dev = wp.get_device(device)
     avg = term.nodes
     n = avg.node_count
-    corner = avg.corner_node
-    ring = np.argsort(corner, kind="stable") // 3  # each node's triangles, in ascending order
-    ring_start = np.concatenate([[0], np.cumsum(np.bincount(corner, minlength=n))])
+    ring, ring_start = avg.node_triangles, avg.node_start  # each node's triangles, in ascending order
     inputs = [
         _array(term.triangles, wp.int64, dev),
         _array(term.dm_inv, wp.mat22d, dev),
