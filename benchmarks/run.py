@@ -99,6 +99,7 @@ case("vs_newton", "bench_vs_newton.py", "--device cpu --drape-sizes 8 --full-dra
 case("implicit", "bench_implicit.py", "--sizes 8 --frames 3 --scenes curtain --configs 5:euler:1e-2 --json {out}/implicit.json")  # noqa: E501
 case("build", "bench_build.py", "4 5 --repeats 1 --out {out}")
 case("memory", "bench_memory.py", "16 --frames 1 --out {out}")
+case("scaling", "bench_scaling.py", "6 8 --substeps 2 --repeats 1 --out {out}")
 case("cloth", "bench_cloth.py", "--device cpu --sizes 8 12 --repeats 2 --substeps 5 --json {out}/cloth.json --plot {out}/cloth.png")  # noqa: E501
 case("cloth_profile", "bench_cloth.py", "--device cpu --profile 8 --substeps 5", what="bench_cloth.py --profile: every launch of one cloth substep, plain against graph replay")  # noqa: E501
 case("cloth_beam", "bench_cloth.py", "--device cpu --beam --beam-substeps 20 --beam-frames 1 --repeats 1", what="bench_cloth.py --beam: substeps/s of the spin-up beams")  # noqa: E501
