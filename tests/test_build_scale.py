@@ -28,10 +28,12 @@ def test_bench_build_times_every_stage(tmp_path, capsys):
     assert sorted(doc["results"]) == ["4", "5"]
     for n, stages in doc["results"].items():
         assert sorted(stages) == sorted(bench.STAGES), n
-        for stage, (wall, cpu) in stages.items():
+        for stage, (wall, cpu, kernels) in stages.items():
             assert math.isfinite(wall) and wall >= 0.0 and math.isfinite(cpu) and cpu >= 0.0, (n, stage)
+            assert 0.0 <= kernels <= cpu + 1e-3, (n, stage)  # the CPU time in kernel launches is part of it
+        assert stages["plate_operator"][2] > 0.0  # the plate's build kernels are counted
     rows = [line for line in out.splitlines() if line.startswith("| ")]
-    assert rows[0] == "| stage | 4^2 wall (cpu) [s] | 5^2 wall (cpu) [s] |"
+    assert rows[0] == "| stage | 4^2 wall (cpu, kernels) [s] | 5^2 wall (cpu, kernels) [s] |"
     assert [r.split(" | ")[0][2:] for r in rows[1:]] == list(bench.STAGES)
 
 
