@@ -152,7 +152,8 @@ def test_usd_targets_are_the_node_positions(tmp_path):
         cloth = sc.cloth()
         assert cloth.node_count == 36
         got = load_target(summary["usd"], cloth)
-        np.testing.assert_array_equal(got, x)
+        assert got.kind == "positions"
+        np.testing.assert_array_equal(got.target, x)
     assert len(pts) == 42
 
 
@@ -199,7 +200,7 @@ def test_bad_targets_are_one_line_errors(target, no_rollout):
         ("short.npy", r"--target short.npy: expected shape \(36, 3\), got \(35, 3\) \(node positions \[m\] of the "),
         ("nan.npy", r"--target nan.npy\[4\] is not finite: \[.*nan"),
         ("text.npy", r"--target text.npy: expected a real numeric array, got dtype <U1"),
-        ("target.txt", r"--target target.txt: expected a .npy array \(n, 3\) or a USD stage"),
+        ("target.txt", r"--target target.txt: expected a .json target, a .npy array \(n, 3\) or \(m, 2\), a .csv"),
         ("missing.npy", r"--target missing.npy: no such file"),
     ]
     for name, pattern in cases:
@@ -227,3 +228,34 @@ def test_scenes_the_diff_path_refuses(target, no_rollout, extra, pattern):
         _scene(tmp, "bad.toml", 2e-3, extra="\n" + extra)
     rc, err = cli(["fit", "bad.toml", "--target", "target.npy", "--params", "bending", "--out", "bad"], tmp)
     _one_line(rc, err, pattern)
+
+
+def test_fit_to_a_drape_coefficient_file(target):
+    """A .json drape-coefficient target (the soft DC of the target droop, 16 bins about the clamp) and the one
+    field it can determine, bending_scale: the fitted scene's bending is the target's, the report says the DC."""
+    from warpnet.diff.targets import DrapeCoefficient
+
+    tmp, x = target
+    sc = warpnet.scenes.load_scene(tmp / "half.toml")
+    model, _, _ = sc.build("cpu")
+    probe = DrapeCoefficient(0.5, bins=16)
+    probe.bind(model)
+    dc = probe.drape_coefficient(x)
+    (tmp / "dc.json").write_text(json.dumps({"drape_coefficient": dc, "bins": 16}))
+    argv = ["fit", "half.toml", "--target", "dc.json", "--params", "bending_scale", "--out", "dc", "--no-progress"]
+    rc, err = cli([*argv, "--device", "cpu"], tmp)
+    assert rc == 0, err
+    fitted = warpnet.scenes.load_scene(tmp / "dc" / "half.fitted.toml")
+    assert abs(fitted.material.bending_stiffness / TRUE_D - 1.0) < 0.02
+    assert "fitted: bending_scale = " in (tmp / "dc" / "half.fitted.toml").read_text()
+    report = json.loads((tmp / "dc" / "half.fit.json").read_text())
+    assert report["target_kind"] == "drape_coefficient" and report["params"] == ["bending_scale"]
+    assert abs(report["fitted"]["bending_scale"] - 2.0) < 0.04 and report["success"]
+    assert abs(report["measured"]["drape_coefficient"] - dc) < 1e-4 and "loss" in report and "loss_m2" not in report
+    (tmp / "bad.json").write_text(json.dumps({"drape_coefficient": 2}))
+    for extra, pattern in (
+        (["--target", "bad.json", *B], r"--target bad.json: drape_coefficient = 2: expected a number in \[0, 1\]"),
+        (["--target", "dc.json", *B, "stretch"], r"--params: a drape coefficient \(dc.json\) is one number"),
+    ):
+        rc, err = cli(["fit", "half.toml", *extra, "--out", "bad"], tmp)
+        _one_line(rc, err, pattern)

@@ -1,9 +1,11 @@
 """``warpnet fit``: a scene file's cloth material fitted to a target drape (:func:`fit_scene_file`), the command
 line's logic; its errors name the command's options (``--target``, ``--bounds``, ...).
 
-The target is the node positions [m] the scene's last frame should reach: a ``.npy`` array (n, 3) in node order,
-or a USD stage whose mesh points at its last time code are taken, in world meters (:mod:`warpnet.io.usd_read`;
-a cloth read from a mesh file is matched through its source vertices, ``net.meta["vertex_index"]``). The outputs,
+The target (:func:`warpnet.diff.targets.read_target`) is what the scene's last frame should reach: node positions
+[m] (a ``.npy`` array (n, 3) in node order, or a USD stage whose mesh points at its last time code are taken, in
+world meters, :mod:`warpnet.io.usd_read`; a cloth read from a mesh file is matched through its source vertices,
+``net.meta["vertex_index"]``), a drape coefficient (a ``.json`` object ``{"drape_coefficient": 0.647}``) or a
+silhouette seen from above (a ``.npy`` array (m, 2) or a ``.csv`` of points x, y [m]). The outputs,
 written through :mod:`warpnet.io.files` into the output folder: ``<scene>.fitted.toml``, the scene file with its
 ``[material]`` table replaced by the fitted material (everything else as written, comments included), and
 ``<scene>.fit.json``, the report (start and fitted values, loss, rollouts, every evaluation).
@@ -20,14 +22,15 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+from ..core.checks import count, device_of
+from .fit import SCALE, FitResult, check_scene, field_names, fit_material, start_value
+from .targets import read_target
 
-from ..cloth.mesh_io import USD_SUFFIXES
-from ..core.checks import as_float_array, count, device_of
-from .fit import FIELDS, FitResult, check_scene, field_names, fit_material, start_value
-
-UNITS = {"areal_density": "kg/m^2", **dict.fromkeys(FIELDS[1:5], "N/m"), **dict.fromkeys(FIELDS[5:], "N m")}
+UNITS = {"areal_density": "kg/m^2", SCALE: "1"}
+UNITS.update(dict.fromkeys(("stretch_stiffness", "stretch_warp", "stretch_weft", "shear_stiffness"), "N/m"))
+UNITS.update(dict.fromkeys(("bending_stiffness", "bending_warp", "bending_weft"), "N m"))
 """The SI unit of each fittable field."""
+BENDING = ("bending_stiffness", "bending_warp", "bending_weft")
 _HEADER = re.compile(r"^\s*\[\s*material\s*\]\s*(#.*)?$")
 _ANY_HEADER = re.compile(r"^\s*\[")
 
@@ -50,11 +53,16 @@ class SceneFit:
         lines = [f"{'field':20s} {'start':>12s} {'fitted':>12s}  unit"]
         for k, v in r.values.items():
             lines.append(f"{k:20s} {self.start[k]:12.6g} {v:12.6g}  {UNITS[k]}")
-        lines.append(
-            f"loss {r.loss:.4g} m^2 (rms {r.rms:.4g} m), at the start {r.initial_loss:.4g} m^2 "
-            f"(rms {math.sqrt(r.initial_loss):.4g} m); {r.evaluations} rollout{'s' * (r.evaluations != 1)}: "
-            f"{r.message}"
-        )
+        rollouts = f"{r.evaluations} rollout{'s' * (r.evaluations != 1)}: {r.message}"
+        if r.target == "drape_coefficient":
+            dc0, dc = r.measured[0]["drape_coefficient"], r.best["drape_coefficient"]
+            lines.append(f"drape coefficient {dc:.4f}, at the start {dc0:.4f} (loss {r.loss:.3g}); {rollouts}")
+        else:
+            what = "radii" if r.target == "silhouette" else "node distance"
+            lines.append(
+                f"loss {r.loss:.4g} m^2 (rms {what} {r.rms:.4g} m), at the start {r.initial_loss:.4g} m^2 "
+                f"(rms {math.sqrt(r.initial_loss):.4g} m); {rollouts}"
+            )
         lines += [f"fitted scene: {self.scene_file}", f"report: {self.report_file}"]
         return "\n".join(lines)
 
@@ -104,6 +112,10 @@ def fit_scene_file(
             raise FileExistsError(f"{p} exists: pass --overwrite or choose another --out")
     _warn_relative_paths(sc, folder, scene_out)
     goal = load_target(target, sc.cloth(), target_prim)
+    if goal.kind == "drape_coefficient" and len(names) > 1:
+        raise ValueError(
+            f"--params: a drape coefficient ({target}) is one number and determines one field, not {len(names)}"
+        )
     with OutputFolder(folder):
         t0 = time.perf_counter()
         res = fit_material(
@@ -115,24 +127,27 @@ def fit_scene_file(
         fitted = "".join(lines[: span[0]]) + table + "".join(lines[span[1] :])
         _check_round_trip(sc, fitted, res.material)
         write_text(scene_out, fitted, overwrite=overwrite)
+        unit = "" if res.target == "drape_coefficient" else "_m2"  # the loss [1] or [m^2]
         report = dict(
             scene=str(path),
             target=str(target),
             target_prim=target_prim,
             device=str(dev),
+            target_kind=res.target,
             params=names,
             bounds={k: list(v) for k, v in limits.items()},
             start=start,
             fitted=res.values,
-            loss_m2=res.loss,
-            rms_m=res.rms,
-            initial_loss_m2=res.initial_loss,
-            initial_rms_m=math.sqrt(res.initial_loss),
+            **{f"loss{unit}": res.loss, f"initial_loss{unit}": res.initial_loss},
             evaluations=res.evaluations,
             success=res.success,
             message=res.message,
             seconds=round(wall, 3),
-            history=[dict(values=v, loss_m2=loss) for v, loss in res.history],
+            measured_start=res.measured[0],
+            measured=res.best,
+            history=[
+                {"values": v, f"loss{unit}": loss, **m} for (v, loss), m in zip(res.history, res.measured, strict=True)
+            ],
             fitted_scene=str(scene_out),
         )
         write_json(report_out, report, overwrite=overwrite)
@@ -157,54 +172,10 @@ def _bounds(bounds, names: list[str]) -> dict:
     return out
 
 
-def load_target(file, cloth, prim: str | None = None) -> np.ndarray:
-    """The target node positions (n, 3) float64 [m] of ``cloth`` (a :class:`~warpnet.ClothNetwork`) in ``file``:
-    a .npy array in node order, or a USD stage's mesh (``prim``, default the first) at its last time code."""
-    p = Path(file)
-    label = f"--target {file}"
-    if p.is_dir():
-        raise IsADirectoryError(f"{label}: a folder; give a .npy array or a USD stage")
-    if not p.is_file():
-        raise FileNotFoundError(f"{label}: no such file")
-    n = cloth.node_count
-    suffix = p.suffix.lower()
-    if suffix == ".npy":
-        if prim is not None:
-            raise ValueError(f"--target-prim {prim}: only for a USD target, not for {p.name}")
-        try:
-            arr = np.load(p, allow_pickle=False)
-        except (ValueError, OSError, EOFError) as exc:
-            raise ValueError(f"{label}: not a readable .npy array ({' '.join(str(exc).split())})") from None
-    elif suffix in USD_SUFFIXES:
-        from ..io.usd_read import read_animated_mesh
-
-        try:
-            _, frames, _, name = read_animated_mesh(p, prim)
-        except ValueError as exc:
-            raise ValueError(f"--target {exc}") from None
-        arr = _nodes_of(frames[-1], cloth, f"{label}: mesh {name}")
-    else:
-        raise ValueError(f"{label}: expected a .npy array (n, 3) or a USD stage ({', '.join(USD_SUFFIXES)})")
-    try:
-        return as_float_array(label, arr, (n, 3))
-    except ValueError as exc:
-        raise ValueError(f"{exc} (node positions [m] of the scene's {n} nodes)") from None
-
-
-def _nodes_of(points: np.ndarray, cloth, label: str) -> np.ndarray:
-    """Node positions from a mesh's points: through the source vertices of a cloth read from a mesh file, else
-    the points themselves (a grid's output mesh lists its nodes in order)."""
-    n = cloth.node_count
-    vi = cloth.meta.get("vertex_index") if cloth.grid_shape is None else None
-    if vi is not None and len(points) == len(vi):
-        nodes = np.full((n, 3), np.nan)
-        used = np.asarray(vi) >= 0
-        nodes[np.asarray(vi)[used]] = points[used]
-        return nodes
-    if len(points) != n:
-        also = f" ({len(vi)} source vertices)" if vi is not None else ""
-        raise ValueError(f"{label}: {len(points)} points, but the scene's cloth has {n} nodes{also}")
-    return points
+def load_target(file, cloth, prim: str | None = None):
+    """The target in ``file`` for the scene's ``cloth`` (:func:`warpnet.diff.targets.read_target`), its errors
+    naming ``--target``."""
+    return read_target(file, cloth, prim, label=f"--target {file}")
 
 
 def _material_span(text: str, where: str) -> tuple[int, int]:
@@ -243,6 +214,8 @@ def material_table(material, start: dict, fitted: dict) -> str:
         line = f"{f.name} = {_toml_value(v)}"
         if f.name in UNITS:
             note = f", fitted; start {start[f.name]:.6g}" if f.name in fitted else ""
+            if SCALE in fitted and f.name in BENDING:
+                note = f", fitted: {SCALE} = {fitted[SCALE]:.6g} times the start"
             line = f"{line:40s} # [{UNITS[f.name]}]{note}"
         lines.append(line + "\n")
     return "".join(lines)

@@ -1,12 +1,13 @@
 """Fitting a cloth material to a target drape: :func:`fit_material`.
 
-The loss is the mean squared distance [m^2] between the nodes of the rollout's last frame and the target's,
-L = (1/n) sum_i |x_i - x_i*|^2 over the chosen nodes (default: the free ones). Its gradient with respect to the
-material fields comes from the tape (:class:`~warpnet.diff.DifferentiableSimulator`): dL/d(device arrays), then
-the chain rule through the material's mapping onto the arrays (:func:`~warpnet.diff.params.material_arrays`),
-differentiated by float64 central differences (it is plain host arithmetic: products, square roots, 1/rho).
-The optimiser (scipy's L-BFGS-B) works on log(value), so fields of different orders of magnitude move alike, within
-bounds.
+The loss is a function of the rollout's last frame (:mod:`warpnet.diff.targets`): the mean squared distance [m^2]
+of the nodes to target positions, L = (1/n) sum_i |x_i - x_i*|^2 over the chosen nodes (default: the free ones);
+the squared miss of a drape coefficient, L = (DC - DC*)^2; or the mean squared miss of a silhouette's radii [m^2].
+Its gradient with respect to the positions seeds the adjoint of the rollout (:class:`~warpnet.diff.
+DifferentiableSimulator`), which gives dL/d(device arrays); then the chain rule through the material's mapping onto
+the arrays (:func:`~warpnet.diff.params.material_arrays`), differentiated by float64 central differences (it is
+plain host arithmetic: products, square roots, 1/rho). The optimiser (scipy's L-BFGS-B) works on log(value), so
+fields of different orders of magnitude move alike, within bounds.
 
 What a drape can tell: at rest under gravity, a sheet is in balance between its internal forces and its weight,
 so multiplying every stiffness and the areal density by one factor leaves the drape unchanged. Fit stiffnesses
@@ -16,6 +17,7 @@ with the density known, or the density with the stiffnesses known, not all of th
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -25,7 +27,11 @@ from ..core.checks import count, positive
 from ..core.stability import critical_time_step
 from .params import assign_arrays, material_arrays, term
 from .rollout import DifferentiableSimulator
+from .targets import as_target
 
+SCALE = "bending_scale"
+"""A factor on every bending field of the starting material (bending_stiffness, bending_warp, bending_weft): one
+number that keeps the ratio of the warp and weft rigidities, for a target of one number (a drape coefficient)."""
 FIELDS = (
     "areal_density",
     "stretch_stiffness",
@@ -35,8 +41,9 @@ FIELDS = (
     "bending_stiffness",
     "bending_warp",
     "bending_weft",
+    SCALE,
 )
-"""The :class:`~warpnet.ClothMaterial` fields a fit can move."""
+"""What a fit can move: the :class:`~warpnet.ClothMaterial` fields, and :data:`SCALE`."""
 ALIASES = {"density": "areal_density", "stretch": "stretch_stiffness", "shear": "shear_stiffness"}
 ALIASES["bending"] = "bending_stiffness"
 RESOLVED = {"stretch_warp": "warp", "stretch_weft": "weft", "shear_stiffness": "shear"}
@@ -50,22 +57,32 @@ class FitResult:
     material: object
     """The fitted :class:`~warpnet.ClothMaterial` (its ``membrane_smoothing`` the number the fit used)."""
     values: dict
-    """The fitted fields [SI]."""
+    """The fitted fields [SI] (``bending_scale``: the factor on the starting bending)."""
     loss: float
-    """L at the fitted material [m^2]."""
+    """L at the fitted material [m^2; 1 for a drape coefficient]."""
     initial_loss: float
-    """L at the starting material [m^2]."""
+    """L at the starting material."""
     evaluations: int
     """Rollouts run (each a forward and a backward pass)."""
     success: bool
     message: str
     history: list = field(default_factory=list)
     """(values, L) of every evaluation."""
+    target: str = "positions"
+    """The target's kind: "positions", "drape_coefficient" or "silhouette"."""
+    measured: list = field(default_factory=list)
+    """What the target measured at every evaluation (``rms_m``; ``drape_coefficient`` for the silhouette kinds)."""
 
     @property
     def rms(self) -> float:
-        """sqrt(L) [m]: the root-mean-square node distance to the target."""
+        """sqrt(L): the root-mean-square node distance [m] to target positions, the miss of the drape coefficient,
+        the root-mean-square miss [m] of a silhouette's radii."""
         return math.sqrt(self.loss)
+
+    @property
+    def best(self) -> dict:
+        """:attr:`measured` at the fitted material."""
+        return self.measured[min(range(len(self.history)), key=lambda k: self.history[k][1])]
 
 
 STALL = 6
@@ -88,10 +105,15 @@ def field_names(params) -> list[str]:
         if name in out:
             raise ValueError(f"params: {p!r} given twice")
         out.append(name)
+    others = [k for k in out if k.startswith("bending_") and k != SCALE]
+    if SCALE in out and others:
+        raise ValueError(f"params: {SCALE} multiplies every bending field; fit it without {', '.join(others)}")
     return out
 
 
 def start_value(material, name: str) -> float:
+    if name == SCALE:
+        return 1.0
     v = getattr(material, name)
     if v is None:
         if name in RESOLVED:
@@ -175,13 +197,16 @@ def fit_material(
     Args:
         scene_or_model: a :class:`~warpnet.scenes.Scene` (its cloth, material, pins, colliders, wind, time step and
             duration are used) or a :class:`~warpnet.Model` built by ``network.model(material, ...)``.
-        target: node positions (n, 3) [m] of the drape to match.
-        params: fields to fit (:data:`FIELDS`; "bending", "stretch", "shear", "density" for short).
+        target: node positions (n, 3) [m] of the drape to match; or ``{"drape_coefficient": DC}``, ``{"silhouette":
+            points (m, 2) [m]}`` (with options ``bins``, ``temperature``, ``per_edge``, ``center``), a target of
+            :mod:`warpnet.diff.targets`, or a file (.json, .npy, .csv, USD: :func:`~warpnet.diff.targets.read_target`).
+        params: fields to fit (:data:`FIELDS`; "bending", "stretch", "shear", "density" for short; ``bending_scale``,
+            a factor on every bending field). A drape coefficient is one number: fit one field to it.
         material, network: the starting material and the :class:`~warpnet.ClothNetwork` (needed with a model;
             a scene's by default).
         dt, substeps, frames: substep [s], substeps per frame, frames (a scene's by default).
         force_terms, post_step: :class:`~warpnet.WindDrag` / :class:`~warpnet.Colliders` (with a model).
-        nodes: the nodes the loss counts (default: the free ones).
+        nodes: the nodes a positions loss counts (default: the free ones).
         bounds: {field: (low, high)} [SI] (default: a factor 10 either side of the start).
         checkpoint: frames per recomputed segment of the backward pass.
         max_evaluations: most rollouts; tol: stop once an iteration lowers the loss by less than this fraction of
@@ -194,13 +219,10 @@ def fit_material(
     model, network, material, dt, substeps, frames, force_terms, post_step = _setup(
         scene_or_model, material, network, dt, substeps, frames, force_terms, post_step, device
     )
-    n = model.node_count
-    target = np.asarray(target, dtype=np.float64)
-    if target.shape != (n, 3) or not np.isfinite(target).all():
-        raise ValueError(f"target: expected finite node positions of shape ({n}, 3), got {target.shape}")
-    sel = np.flatnonzero(~model.fixed) if nodes is None else np.unique(np.asarray(nodes, dtype=np.int64))
-    if len(sel) == 0 or sel.min() < 0 or sel.max() >= n:
-        raise ValueError(f"nodes: expected node indices in [0, {n}), got {nodes!r}")
+    goal = as_target(target, network, nodes=nodes)
+    if goal.kind == "drape_coefficient" and len(names) > 1:
+        raise ValueError(f"params: a drape coefficient is one number and determines one field, not {len(names)}")
+    goal.bind(model)
     mem = term(model, "membrane")
     if isinstance(material.membrane_smoothing, str) or mem.smoothing != material.membrane_smoothing:
         material = dataclasses.replace(material, membrane_smoothing=mem.smoothing)  # the weight frozen, as built
@@ -215,7 +237,7 @@ def fit_material(
         if not lo[j] < hi[j]:
             raise ValueError(f"bounds[{k!r}] = {(a, b)!r}: need low < high")
     start = np.clip(start, lo, hi)
-    with_values = lambda v: dataclasses.replace(material, **dict(zip(names, map(float, v), strict=True)))  # noqa: E731
+    with_values = functools.partial(_with_values, material, names)
     _check_stability(model, network, with_values, names, lo, hi, positive("dt", dt))
     sim = DifferentiableSimulator(
         model,
@@ -227,7 +249,7 @@ def fit_material(
     )
     frames = count("frames", frames, minimum=1)
     max_evaluations = count("max_evaluations", max_evaluations, minimum=1)
-    history = []
+    history, measured = [], []
     bar = None
     if progress:
         from tqdm import tqdm
@@ -236,26 +258,22 @@ def fit_material(
 
     def evaluate(u):
         values = np.exp(u)
-        mat = with_values(values)
-        arrays = material_arrays(model, network, mat)
-        assign_arrays(model, arrays)
+        assign_arrays(model, material_arrays(model, network, with_values(values)))
         x = sim.run(frames).positions.numpy().astype(np.float64)
         if not np.isfinite(x).all():
             raise FloatingPointError(
                 f"fit_material: the rollout became non-finite at {dict(zip(names, values, strict=True))}"
             )
-        diff = x[sel] - target[sel]
-        loss = float(np.mean(np.sum(diff**2, axis=1)))
-        seed = np.zeros((n, 3))
-        seed[sel] = 2.0 * diff / len(sel)
+        loss, seed, what = goal.evaluate(x)
         g = sim.backward(positions=seed).params
-        grad = np.array([v * _chain(model, network, mat, k, v, g) for k, v in zip(names, values, strict=True)])
+        grad = np.array([v * _chain(model, network, with_values, values, j, g) for j, v in enumerate(values)])
         history.append((dict(zip(names, map(float, values), strict=True)), loss))
+        measured.append(what)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(rms=f"{math.sqrt(loss):.3g} m")
-        if loss <= floor:
-            raise _Done("CONVERGED: the loss is at the float32 resolution of the positions")
+            bar.set_postfix({k: f"{v:.4g}" for k, v in what.items()})
+        if loss <= goal.floor:
+            raise _Done("CONVERGED: the loss is at the float32 resolution of the rollout")
         best = [h[1] for h in history]
         if len(best) > STALL and min(best[-STALL:]) >= (1.0 - 1e-3) * min(best[:-STALL]):
             raise _Done(f"STALLED: {STALL} rollouts without lowering the loss by 0.1 %")
@@ -265,8 +283,6 @@ def fit_material(
 
     from scipy.optimize import minimize
 
-    extent = float(np.ptp(target[sel], axis=0).max()) if len(sel) > 1 else 1.0
-    floor = (4.0 * float(np.finfo(np.float32).eps) * max(extent, float(np.abs(target).max()))) ** 2
     u0 = np.log(start)
     cache = {}
     scale = []
@@ -310,15 +326,32 @@ def fit_material(
         success=success,
         message=message,
         history=history,
+        target=goal.kind,
+        measured=measured,
     )
 
 
-def _chain(model, network, material, name: str, value: float, grads: dict) -> float:
-    """dL/d(field) = sum over the parameter arrays of <dL/d(array), d(array)/d(field)>, the second by a float64
-    central difference of the material's mapping (relative step 1e-6)."""
-    h = 1e-6 * value
-    plus = material_arrays(model, network, dataclasses.replace(material, **{name: value + h}))
-    minus = material_arrays(model, network, dataclasses.replace(material, **{name: value - h}))
+def _with_values(material, names, values):
+    """``material`` with the fields ``names`` set to ``values`` (:data:`SCALE` multiplying its bending fields)."""
+    change = {}
+    for name, v in zip(names, map(float, values), strict=True):
+        if name == SCALE:
+            for k in ("bending_stiffness", "bending_warp", "bending_weft"):
+                if getattr(material, k) is not None:
+                    change[k] = v * getattr(material, k)
+        else:
+            change[name] = v
+    return dataclasses.replace(material, **change)
+
+
+def _chain(model, network, with_values, values, j: int, grads: dict) -> float:
+    """dL/d(values[j]) = sum over the parameter arrays of <dL/d(array), d(array)/d(values[j])>, the second by a
+    float64 central difference of the material's mapping (relative step 1e-6)."""
+    h = 1e-6 * values[j]
+    step = np.zeros(len(values))
+    step[j] = h
+    plus = material_arrays(model, network, with_values(values + step))
+    minus = material_arrays(model, network, with_values(values - step))
     return float(sum(np.sum(grads[k] * (plus[k] - minus[k])) for k in plus if k in grads) / (2.0 * h))
 
 

@@ -98,22 +98,24 @@ def material_arrays(model, network, material) -> dict[str, np.ndarray]:
 
 def assign_arrays(model, values: dict[str, np.ndarray]) -> None:
     """Write host ``values`` (from :func:`material_arrays`) into the model's device arrays and the host copies the
-    terms keep (``model.node_mass_np``, ``Membrane.stiffness``, ``PlateBending.voigt``)."""
+    terms keep (``model.node_mass_np``, ``Membrane.stiffness``, ``PlateBending.voigt``), each a C-contiguous float64
+    copy (the host kernels take them as views; a broadcast row would otherwise copy to another layout)."""
     mem, plate = term(model, "membrane"), term(model, "plate")
     for name, v in values.items():
+        v = np.array(v, dtype=np.float64, order="C")
         if name == "node_mass":
-            model.node_mass_np = np.array(v)
+            model.node_mass_np = v
             model.node_mass.assign(v.astype(np.float32))
         elif name == "node_inv_mass":
             model.node_inv_mass.assign(v.astype(np.float32))
         elif name == "membrane.stiffness":
-            mem.stiffness = np.array(v)
+            mem.stiffness = v
             mem.arrays.stiffness.assign(v.astype(np.float32))
         elif name == "membrane.node_law":
-            mem.nodes.node_law = np.array(v)
+            mem.nodes.node_law = v
             mem.nodal.node_law.assign(v.astype(np.float32))
         elif name == "plate.rigidity":
-            plate.voigt = np.array(v)
+            plate.voigt = v
             plate.arrays.rigidity.assign(v.astype(np.float32))
         else:
             raise ValueError(f"assign_arrays: {name!r} is not a material array")
