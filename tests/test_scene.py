@@ -245,3 +245,16 @@ def test_scene_build_uses_the_model_api():
     model, solver, sim = built
     assert isinstance(model, warpnet.Model) and isinstance(sim, warpnet.Simulator) and sim.solver is solver
     assert model.damping == 0.8 and tuple(model.gravity) == pytest.approx((0.0, 0.0, -G))
+
+
+def test_builtin_drape_ships_fine_enough_for_its_fabric():
+    """The drape ships where its coefficient has converged (docs/cloth_validation.md, section 7: 192^2, h = 0.24 c),
+    below the c / 4 longest-edge rule; its 64^2 preview is above it and says so."""
+    import warnings
+
+    for over, warns in (({}, False), ({"network.nx": 64, "network.ny": 64}, True)):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            load_scene("drape", over).cloth()
+        said = [str(w.message) for w in caught if "coarser than the fabric needs" in str(w.message)]
+        assert bool(said) == warns, (over, said)
