@@ -37,6 +37,7 @@ import warp as wp
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402
+from implicit_spectrum import drape_in_motion  # noqa: E402
 
 from warpnet.io.files import write_text  # noqa: E402
 
@@ -86,22 +87,7 @@ def study(n: int, frames: int, steps: int, aggregate: int, smoothing: tuple, col
     import pyamg
     import scipy.sparse as sp
 
-    from warpnet.core.sim import Simulator
-    from warpnet.integrators import ImplicitSolver
-    from warpnet.scenes import builtin_scene
-
-    scene = builtin_scene("drape", {"network.nx": n, "network.ny": n, "integrator.dt": "auto"})
-    model, explicit, _ = scene.build("cpu")
-    keep = lambda t: "SelfContact" not in type(getattr(t, "__self__", t)).__name__  # noqa: E731
-    solver = ImplicitSolver(
-        model,
-        force_terms=[t for t in explicit.force_terms if keep(t)],
-        post_step=[t for t in explicit.post_step if keep(t)],
-    )
-    dt = 1.0 / 30.0 / steps
-    sim = Simulator(model, dt=dt, substeps=steps, solver=solver)
-    sim.run(frames)
-    apply, _ = solver.linear_system(sim.state, dt)
+    model, sim, apply, _, _ = drape_in_motion(n, frames, steps)
     ij = grid_indices(model)
     t0 = time.perf_counter()
     a = probe(apply, ij, model.device, colours)

@@ -105,15 +105,14 @@ def patch_schwarz(a: np.ndarray, patches: list[np.ndarray]) -> np.ndarray:
     return m_inv
 
 
-def study(
-    n: int = 24, frames: int = 20, steps: int = 5, coarse=(16, 36, 64), patches: bool = True, smoothing=()
-) -> dict:
-    """The table of the module docstring for an n x n drape after ``frames`` frames of ``steps`` implicit steps."""
+def drape_in_motion(n: int, frames: int, steps: int):
+    """The n x n drape (no self-contact) after ``frames`` frames of ``steps`` implicit steps a frame, and the next
+    step's system there: ``(model, sim, apply, blocks, dt)`` (``ImplicitSolver.linear_system``)."""
     from warpnet.core.sim import Simulator
     from warpnet.integrators import ImplicitSolver
     from warpnet.scenes import builtin_scene
 
-    scene = builtin_scene("drape", {"network.nx": n, "network.ny": n})
+    scene = builtin_scene("drape", {"network.nx": n, "network.ny": n, "integrator.dt": "auto"})
     model, explicit, _ = scene.build("cpu")
     keep = lambda t: "SelfContact" not in type(getattr(t, "__self__", t)).__name__  # noqa: E731
     solver = ImplicitSolver(
@@ -125,6 +124,14 @@ def study(
     sim = Simulator(model, dt=dt, substeps=steps, solver=solver)
     sim.run(frames)
     apply, blocks = solver.linear_system(sim.state, dt)
+    return model, sim, apply, blocks, dt
+
+
+def study(
+    n: int = 24, frames: int = 20, steps: int = 5, coarse=(16, 36, 64), patches: bool = True, smoothing=()
+) -> dict:
+    """The table of the module docstring for an n x n drape after ``frames`` frames of ``steps`` implicit steps."""
+    model, sim, apply, blocks, dt = drape_in_motion(n, frames, steps)
     free = np.flatnonzero(model.node_inv_mass.numpy() > 0.0)
     dof = (3 * free[:, None] + np.arange(3)[None, :]).reshape(-1)
     a_full = assemble(apply, model.node_count, model.device)
