@@ -11,13 +11,19 @@ its rasterised shadow, ``--outline raster``, what a photograph gives). The fit s
 ``measured``: a preset fabric of warpnet.cloth.fabrics (``--fabric``, default petrak-f9) in the same scene, its
 stretch stiffnesses times ``--stretch-factor`` (a larger stable substep), fitted to its measured Cusick drape
 coefficient by one factor on its KES bending (``bending_scale``); then a forward run at the fitted factor gives
-the drape coefficient again, soft and rasterised (:func:`warpnet.cloth.measure.projected_area`).
+the drape coefficient again, soft and rasterised (:func:`warpnet.cloth.measure.projected_area`), and its folds.
 
-Both print and write (``--json``) the start, the fitted value, the drape coefficients, the rollouts and the time.
+``compare``: the soft drape coefficient (the fit's defaults) against the rasterised one and the nodes' convex hull,
+on drapes of a preset (or the scene's own material, ``--fabric scene``, with its implicit integrator:
+``--implicit``) at the mesh sizes ``--spacing``.
+
+Each prints and writes (``--json``) what it measured: the start, the fitted value, the drape coefficients, the
+rollouts and the time.
 
     python benchmarks/fit_drape.py known --target dc --start 1.4
     python benchmarks/fit_drape.py known --target silhouette --start 0.6
-    python benchmarks/fit_drape.py measured --spacing 15 --duration 1.5 --damping 6
+    python benchmarks/fit_drape.py measured --spacing 10 --duration 1.5 --damping 15
+    python benchmarks/fit_drape.py compare --fabric petrak-f9 --spacing 15 10 7.5 5 --duration 1.5 --damping 6
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 import warpnet  # noqa: E402
 from warpnet.cloth import fabrics  # noqa: E402
-from warpnet.cloth.measure import projected_area  # noqa: E402
+from warpnet.cloth.measure import fold_count, projected_area  # noqa: E402
 from warpnet.diff import fit_material  # noqa: E402
 from warpnet.diff.targets import DrapeCoefficient, SilhouetteTarget  # noqa: E402
 
@@ -80,7 +86,7 @@ def fabric_material(name: str, stretch_factor: float) -> dict:
 
 def compare(args) -> list:
     """The soft drape coefficient (the fit's defaults) against the rasterised one, drape by drape."""
-    from warpnet.cloth.measure import fold_count, hull_area
+    from warpnet.cloth.measure import hull_area
 
     rows = []
     for h in args.spacing:
@@ -193,10 +199,13 @@ def measured(args) -> dict:
     probe.bind(model)
     out.update(nodes=model.node_count, fitted_factor=f, forward_dc=probe.drape_coefficient(x), forward_ke=ke)
     out["forward_dc_raster"] = raster(model, x)[0]
+    tris = warpnet.cloth.mesh.triangles(model.faces, model.node_count)
+    out["forward_folds"] = fold_count(*projected_area(x, tris, 5e-4)[1:], 5e-4)
     print(
         f"{args.fabric}: h = {args.spacing:g} mm, {model.node_count} nodes; measured DC {goal}; KES bending factor "
         f"start {args.start:g}, fitted {f:.4g}; forward run at the fitted factor: DC {out['forward_dc']:.4f} soft, "
-        f"{out['forward_dc_raster']:.4f} raster (KE {ke:.2g} J); {res['evaluations']} rollouts, "
+        f"{out['forward_dc_raster']:.4f} raster, {out['forward_folds']} folds (KE {ke:.2g} J); "
+        f"{res['evaluations']} rollouts, "
         f"{res['fit_s']:.0f} s: {res['message']}",
         flush=True,
     )
@@ -259,13 +268,13 @@ def main(argv=None) -> int:
     k.add_argument("--start", type=float, default=1.4, help="the start as a factor on the true D")
     m = sub.add_parser("measured", help="fit a preset's KES bending factor to its measured DC")
     m.add_argument("--fabric", default="petrak-f9", choices=list(fabrics.PRESETS))
-    m.add_argument("--spacing", type=float, default=15.0, help="[mm]")
+    m.add_argument("--spacing", type=float, default=10.0, help="[mm]")
     m.add_argument("--duration", type=float, default=1.5, help="[s]")
-    m.add_argument("--damping", type=float, default=6.0, help="[1/s]")
+    m.add_argument("--damping", type=float, default=15.0, help="[1/s] (settles the drape within the duration)")
     m.add_argument("--stretch-factor", type=float, default=0.05, help="a factor on the stretch stiffnesses")
     m.add_argument("--start", type=float, default=1.0, help="the starting factor on the KES bending")
     m.add_argument("--low", type=float, default=0.3, help="the factor's lower bound (relative to the start)")
-    m.add_argument("--high", type=float, default=3.0, help="the factor's upper bound (relative to the start)")
+    m.add_argument("--high", type=float, default=4.0, help="the factor's upper bound (relative to the start)")
     c = sub.add_parser("compare", help="the soft drape coefficient against the rasterised one")
     c.add_argument("--fabric", default="petrak-f9", choices=["scene", *fabrics.PRESETS])
     c.add_argument("--spacing", type=float, nargs="+", default=[15.0], help="[mm]")

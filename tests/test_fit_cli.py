@@ -250,6 +250,7 @@ def test_fit_to_a_drape_coefficient_file(target):
     assert "fitted: bending_scale = " in (tmp / "dc" / "half.fitted.toml").read_text()
     report = json.loads((tmp / "dc" / "half.fit.json").read_text())
     assert report["target_kind"] == "drape_coefficient" and report["params"] == ["bending_scale"]
+    assert report["target_value"] == dc
     assert abs(report["fitted"]["bending_scale"] - 2.0) < 0.04 and report["success"]
     assert abs(report["measured"]["drape_coefficient"] - dc) < 1e-4 and "loss" in report and "loss_m2" not in report
     (tmp / "bad.json").write_text(json.dumps({"drape_coefficient": 2}))

@@ -46,6 +46,8 @@ class SceneFit:
     """The fitted scene file written."""
     report_file: Path
     """The JSON report written."""
+    goal: object = None
+    """The target (:mod:`warpnet.diff.targets`)."""
 
     def table(self) -> str:
         """The start and fitted values, the loss, the outcome and the files, as printed by ``warpnet fit``."""
@@ -56,7 +58,8 @@ class SceneFit:
         rollouts = f"{r.evaluations} rollout{'s' * (r.evaluations != 1)}: {r.message}"
         if r.target == "drape_coefficient":
             dc0, dc = r.measured[0]["drape_coefficient"], r.best["drape_coefficient"]
-            lines.append(f"drape coefficient {dc:.4f}, at the start {dc0:.4f} (loss {r.loss:.3g}); {rollouts}")
+            want = f" (target {self.goal.value:.4g})" if self.goal is not None else ""
+            lines.append(f"drape coefficient {dc:.4f}{want}, at the start {dc0:.4f} (loss {r.loss:.3g}); {rollouts}")
         else:
             what = "radii" if r.target == "silhouette" else "node distance"
             lines.append(
@@ -134,6 +137,7 @@ def fit_scene_file(
             target_prim=target_prim,
             device=str(dev),
             target_kind=res.target,
+            target_value=getattr(goal, "value", None),
             params=names,
             bounds={k: list(v) for k, v in limits.items()},
             start=start,
@@ -151,7 +155,7 @@ def fit_scene_file(
             fitted_scene=str(scene_out),
         )
         write_json(report_out, report, overwrite=overwrite)
-    return SceneFit(res, start, scene_out, report_out)
+    return SceneFit(res, start, scene_out, report_out, goal)
 
 
 def _bounds(bounds, names: list[str]) -> dict:
