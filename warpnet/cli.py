@@ -190,8 +190,9 @@ def _add_fit(sub, common) -> None:
         "--target",
         required=True,
         metavar="FILE",
-        help="the drape to match: a .npy (n, 3) array of node positions [m] or a USD stage (its mesh points at "
-        "the last time code, world meters)",
+        help="the drape to match: node positions (a .npy (n, 3) array [m] or a USD stage: its mesh points at the "
+        'last time code, world meters), a drape coefficient (a .json {"drape_coefficient": DC}) or a silhouette '
+        "seen from above (a .npy (m, 2) or .csv of x, y [m]; docs/differentiable.md)",
     )
     fit.add_argument(
         "--target-prim", default=None, metavar="PATH", help="the target stage's mesh prim (default: its first mesh)"
