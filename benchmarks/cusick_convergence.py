@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from warpnet.cloth.measure import fold_count, projected_area  # noqa: E402
+from warpnet.cloth.refine import bending_length  # noqa: E402
 
-G = 9.81
 FABRICS = {
     "drape": {},  # the scene's own: rho_A 0.2 kg/m^2, k_s 2000 N/m, G t 20 N/m, D 2e-5 N m
     "stiff": {"bending_stiffness": 5e-5},  # 2.5 times stiffer in bending (c 1.36 times longer), the rest the same
@@ -42,12 +42,6 @@ FABRICS = {
 SECTION = "## 5. Cusick drape: convergence with the mesh size"
 NOISE = 1e-4
 """[m], the largest initial lift of a node in a perturbed drop."""
-
-
-def bending_length(material) -> float:
-    """c = (D / (rho_A g))^(1/3) [m] of the softer yarn direction."""
-    d11, _, d22, _ = material.bending_rigidity()
-    return (min(d11, d22) / (material.areal_density * G)) ** (1.0 / 3.0)
 
 
 def cusick_scene(fabric: str, spacing_mm: float, duration: float, integrator: str):

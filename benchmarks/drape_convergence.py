@@ -30,17 +30,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402
 from drape_common import drape_coefficient  # noqa: E402
 
+from warpnet.cloth.refine import bending_length  # noqa: E402
 from warpnet.io.files import write_text  # noqa: E402
 from warpnet.scenes import builtin_scene  # noqa: E402
-
-G = 9.81
-
-
-def bending_length(material) -> float:
-    """c = (D / (rho_A g))^(1/3) [m] of the softer yarn direction."""
-    d11, _, d22, _ = material.bending_rigidity()
-    return (min(d11, d22) / (material.areal_density * G)) ** (1.0 / 3.0)
-
 
 NOISE = 1e-4
 """[m], the largest initial lift of a node in a perturbed drop (drop 0 is the scene's flat sheet)."""
