@@ -159,12 +159,8 @@ def table(results: list) -> str:
     lines = [head, "| --- |" + " ---: |" * (len(results) + 1)]
     for k, name in enumerate(names):
         cells = [f"{r['configs'][k]['tol_1e2']} ({r['configs'][k]['tol_1e5']})" for r in results]
-        oc = results[-1]["configs"][k].get("operator_complexity")
-        lines.append(
-            f"| {name} | " + " | ".join(cells) + f" | {oc:.2f} |"
-            if oc
-            else f"| {name} | " + " | ".join(cells) + " | 1 |"
-        )
+        oc = results[-1]["configs"][k].get("operator_complexity", 1.0)  # block Jacobi: the matrix alone
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {oc:.2f} |")
     return "\n".join(lines)
 
 
